@@ -1,0 +1,142 @@
+"""Models as data: which transforms a step composes, and their parameters (SPEC §1, §5–8).
+
+A :class:`Model` is a frozen, validated description. Its float parameters are exposed as a
+pytree (:class:`ModelParams`) so they can be traced and differentiated (SPEC §10); everything
+else is static and selects code at trace time.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import NamedTuple
+
+from jax import Array
+
+GRADIENTS = ("cisph", "gc")
+LAPLACIANS = ("hl", "hl_kernel", "shao_lo")
+DS_DIRECTIONS = ("pre_corrector", "velocity")
+GC_SAFEGUARDS = ("identity", "blend")
+WALL_ROWS = ("lumped", "plain")
+
+
+class ModelParams(NamedTuple):
+    """Traced (differentiable) model parameters."""
+
+    alpha_ds: Array | float  # DS radius factor, SPEC §8 (dimensionless)
+    kappa: Array | float  # HL Laplacian factor, SPEC §5.3 (dimensionless)
+    beta: Array | float  # free-surface density threshold, SPEC §6.1 (dimensionless)
+
+
+def _check_range(name: str, value: float, lo: float, hi: float, *, lo_open=False, hi_open=False):
+    bad_lo = value <= lo if lo_open else value < lo
+    bad_hi = value >= hi if hi_open else value > hi
+    if bad_lo or bad_hi:
+        lb = "(" if lo_open else "["
+        rb = ")" if hi_open else "]"
+        raise ValueError(f"{name} = {value!r} is outside the allowed range {lb}{lo}, {hi}{rb}")
+
+
+def _check_choice(name: str, value: str, allowed: tuple[str, ...]):
+    if value not in allowed:
+        raise ValueError(f"{name} = {value!r} is not one of {', '.join(allowed)}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Model:
+    """A scheme: CISPH-HS-HL-ECS plus optional GC gradient and DS stabiliser.
+
+    gradient: ``"cisph"`` (symmetric corrected, SPEC §5.4) or ``"gc"`` (Oger, SPEC §7).
+    ds: apply the Dynamic Stabilizer after the corrector (SPEC §8).
+    alpha_ds: DS radius d_ij = alpha_ds (d_i + d_j)/2, in (0, 1).
+    ds_direction: reference direction ê_ij, ``"pre_corrector"`` (default) or ``"velocity"``.
+    laplacian: PPE Laplacian variant (SPEC §5.3); kappa its factor for ``"hl"``.
+    beta: free surface where ρ* < beta·ρ0 (SPEC §6.1), in (0, 1).
+    h_over_dx: smoothing length over spacing, in [1, 2].
+    det_min: L_i falls back to I where det M_i < det_min (SPEC §5.4), in [0, 1).
+    gc_safeguard: how GC treats near-singular M_i: ``"identity"`` (L = I) or ``"blend"``
+        (L blended towards I as det M_i falls, see transforms.gc).
+    ecs: include the error-compensating source (SPEC §5.2).
+    wall_rows: ``"lumped"`` (dummies slaved to their wall particle inside the PPE, their rows
+        added to the wall's; default) or ``"plain"`` (dummy columns dropped), see ppe.System.
+    courant: C_u in Δt = C_u dx / max|u| (SPEC §4), in (0, 1].
+    clamp_negative: clamp negative pressure to 0 after the solve (off by default).
+    """
+
+    name: str = "custom"
+    gradient: str = "cisph"
+    ds: bool = False
+    alpha_ds: float = 0.85
+    ds_direction: str = "pre_corrector"
+    laplacian: str = "hl"
+    kappa: float = 0.5
+    beta: float = 0.97
+    h_over_dx: float = 1.3
+    det_min: float = 0.3
+    gc_safeguard: str = "identity"
+    ecs: bool = True
+    wall_rows: str = "lumped"
+    courant: float = 0.1
+    clamp_negative: bool = False
+
+    def __post_init__(self):
+        _check_choice("gradient", self.gradient, GRADIENTS)
+        _check_choice("laplacian", self.laplacian, LAPLACIANS)
+        _check_choice("ds_direction", self.ds_direction, DS_DIRECTIONS)
+        _check_choice("gc_safeguard", self.gc_safeguard, GC_SAFEGUARDS)
+        _check_choice("wall_rows", self.wall_rows, WALL_ROWS)
+        _check_range("alpha_ds", self.alpha_ds, 0.0, 1.0, lo_open=True, hi_open=True)
+        _check_range("kappa", self.kappa, 0.0, 2.0, lo_open=True)
+        _check_range("beta", self.beta, 0.0, 1.0, lo_open=True, hi_open=True)
+        _check_range("h_over_dx", self.h_over_dx, 1.0, 2.0)
+        _check_range("det_min", self.det_min, 0.0, 1.0, hi_open=True)
+        _check_range("courant", self.courant, 0.0, 1.0, lo_open=True)
+        if self.ds and self.courant > 1.0 - self.alpha_ds:
+            # SPEC §4: ordinary motion must not trigger DS.
+            raise ValueError(
+                f"courant = {self.courant} must be <= 1 - alpha_ds = {1 - self.alpha_ds:.3g} "
+                "when DS is on"
+            )
+
+    @property
+    def params(self) -> ModelParams:
+        """The float parameters as a pytree, for tracing and differentiation."""
+        return ModelParams(alpha_ds=self.alpha_ds, kappa=self.kappa, beta=self.beta)
+
+    def replace(self, **changes) -> Model:
+        """A copy with some fields changed, validated again."""
+        return dataclasses.replace(self, **changes)
+
+    def describe(self) -> str:
+        scheme = "CISPH-HS-HL-ECS" if self.ecs else "CISPH-HS-HL"
+        if self.gradient == "gc":
+            scheme += "-GC"
+        if self.ds:
+            scheme += "-DS"
+        return scheme
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+MODEL1 = Model(name="MODEL1")
+MODEL2 = Model(name="MODEL2", gradient="gc")
+MODEL3 = Model(name="MODEL3", ds=True)
+MODEL4 = Model(name="MODEL4", gradient="gc", ds=True)
+
+PRESETS: dict[str, Model] = {m.name: m for m in (MODEL1, MODEL2, MODEL3, MODEL4)}
+
+
+def get_model(name: str | Model, **overrides) -> Model:
+    """A preset by name (case-insensitive), with optional field overrides."""
+    if isinstance(name, Model):
+        base = name
+    else:
+        key = str(name).upper()
+        if key not in PRESETS:
+            raise ValueError(f"model = {name!r} is not one of {', '.join(PRESETS)}")
+        base = PRESETS[key]
+    unknown = set(overrides) - {f.name for f in dataclasses.fields(Model)}
+    if unknown:
+        raise ValueError(f"unknown model option(s): {', '.join(sorted(unknown))}")
+    return base.replace(**overrides) if overrides else base

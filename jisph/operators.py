@@ -1,0 +1,184 @@
+"""SPH pair sums on a Dense neighbour index (SPEC §4–5).
+
+Every operator takes a :class:`Pairs` record, computed once per particle configuration, so
+the kernel and its derivatives are evaluated once and reused by all sums at that
+configuration. Sign convention: r_ij = r_i − r_j and ∇_iW_ij = F_ij r_ij with F = W'/r ≤ 0.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+from jax import Array
+
+from jisph import kernel
+
+
+class Pairs(NamedTuple):
+    """Pair geometry for a Dense list: K neighbour slots per particle, padding index N."""
+
+    j: Array  # (N, K) neighbour index (N marks an empty slot)
+    valid: Array  # (N, K) real neighbour inside the support 2h
+    rij: Array  # (N, K, 2) r_i − r_j [m]
+    r: Array  # (N, K) |r_ij| [m]
+    w: Array  # (N, K) W_ij [1/m²], 0 where not valid
+    f: Array  # (N, K) F_ij = W'/r [1/m⁴], 0 where not valid
+    d2w: Array  # (N, K) W''_ij [1/m⁴], 0 where not valid
+
+
+def gather(x: Array, j: Array) -> Array:
+    """x_j for every slot, with zeros for the padding index."""
+    pad = jnp.zeros((1,) + x.shape[1:], dtype=x.dtype)
+    return jnp.concatenate([x, pad], axis=0)[j]
+
+
+def make_pairs(r: Array, idx: Array, h: float) -> Pairs:
+    """Pair geometry and kernel values at positions r for the neighbour index idx."""
+    n = r.shape[0]
+    rij = r[:, None, :] - gather(r, idx)
+    dist = jnp.sqrt(jnp.sum(rij * rij, axis=-1) + jnp.finfo(r.dtype).tiny)
+    valid = (idx < n) & (dist < kernel.SUPPORT * h)
+    zero = jnp.zeros_like(dist)
+    return Pairs(
+        j=idx,
+        valid=valid,
+        rij=rij,
+        r=dist,
+        w=jnp.where(valid, kernel.w(dist, h), zero),
+        f=jnp.where(valid, kernel.f(dist, h), zero),
+        d2w=jnp.where(valid, kernel.d2w(dist, h), zero),
+    )
+
+
+def grad_w(pr: Pairs) -> Array:
+    """∇_iW_ij = F_ij r_ij, (N, K, 2)."""
+    return pr.f[..., None] * pr.rij
+
+
+def summation_density(pr: Pairs, m: Array, h: float) -> Array:
+    """ρ_i = Σ_j m_j W_ij including the self term [kg/m³] (SPEC §4 step 0)."""
+    return m * kernel.w0(h) + jnp.sum(gather(m, pr.j) * pr.w, axis=1)
+
+
+def density_rate(pr: Pairs, u: Array, m: Array, pair_weight: Array | None = None) -> Array:
+    """Dρ_i/Dt = Σ_j m_j u_ij·∇_iW_ij [kg/(m³ s)] (SPEC §5.1); equals −ρ∇·u.
+
+    pair_weight: optional (N, K) factor on each pair term (used to move boundary-pair terms
+    from fluid rows to wall rows, see step.py).
+    """
+    uij = u[:, None, :] - gather(u, pr.j)
+    term = gather(m, pr.j) * pr.f * jnp.sum(uij * pr.rij, axis=-1)
+    if pair_weight is not None:
+        term = term * pair_weight
+    return jnp.sum(term, axis=1)
+
+
+def hs_source(drho_dt: Array, rho0: float, dt: Array) -> Array:
+    """Higher-order source S^HS = −(Dρ/Dt)*/(ρ0 Δt) [1/s²] (SPEC §5.1)."""
+    return -drho_dt / (rho0 * dt)
+
+
+def ecs_source(e: Array, d: Array, dt: Array) -> Array:
+    """Error-compensating source S^ECS = −(|e|D + |D|e)/Δt [1/s²] (SPEC §5.2).
+
+    e = (ρ^n − ρ0)/ρ0 and D = (Dρ/Dt)^n/ρ0 [1/s], both at level n.
+    """
+    return -(jnp.abs(e) * d + jnp.abs(d) * e) / dt
+
+
+def correction_matrix(pr: Pairs, volume: Array) -> Array:
+    """M_i = Σ_j V_j ∇_iW_ij ⊗ (r_j − r_i), (N, 2, 2); ≈ +I in the bulk (SPEC §5.4)."""
+    vj = gather(volume, pr.j) * pr.f  # V_j F_ij; the valid mask is inside f
+    return -jnp.einsum("nk,nka,nkb->nab", vj, pr.rij, pr.rij)
+
+
+def det2(m: Array) -> Array:
+    return m[..., 0, 0] * m[..., 1, 1] - m[..., 0, 1] * m[..., 1, 0]
+
+
+def inv2(m: Array, det: Array) -> Array:
+    """Inverse of a batch of 2×2 matrices with known determinants."""
+    a, b = m[..., 0, 0], m[..., 0, 1]
+    c, d = m[..., 1, 0], m[..., 1, 1]
+    inv = jnp.stack([jnp.stack([d, -b], -1), jnp.stack([-c, a], -1)], -2)
+    return inv / det[..., None, None]
+
+
+def renormalisation(m: Array, det_min: float) -> tuple[Array, Array]:
+    """L_i = M_i⁻¹, or I where det M_i < det_min (SPEC §5.4 safeguard). Returns (L, det M)."""
+    det = det2(m)
+    ok = det >= det_min
+    safe_det = jnp.where(ok, det, 1.0)
+    eye = jnp.broadcast_to(jnp.eye(2, dtype=m.dtype), m.shape)
+    lmat = jnp.where(ok[:, None, None], inv2(m, safe_det), eye)
+    return lmat, det
+
+
+def corrected_grad_w(pr: Pairs, lmat: Array) -> Array:
+    """∇̃_iW_ij = L_i ∇_iW_ij, (N, K, 2)."""
+    return jnp.einsum("nab,nkb->nka", lmat, grad_w(pr))
+
+
+def cisph_gradient(pr: Pairs, p: Array, rho: Array, m: Array, lmat: Array) -> Array:
+    """⟨∇p/ρ⟩_i = Σ_j m_j (p_i/ρ_i² + p_j/ρ_j²) L_i∇_iW_ij [m/s²] (SPEC §5.4)."""
+    q = p / rho**2
+    coef = gather(m, pr.j) * (q[:, None] + gather(q, pr.j))
+    return jnp.sum(coef[..., None] * corrected_grad_w(pr, lmat), axis=1)
+
+
+def difference_gradient(pr: Pairs, phi: Array, volume: Array, lmat: Array) -> Array:
+    """Σ_j V_j (φ_j − φ_i) L_i∇_iW_ij: exact for linear φ wherever L_i = M_i⁻¹."""
+    dphi = gather(phi, pr.j) - phi[:, None]
+    coef = gather(volume, pr.j) * dphi
+    return jnp.sum(coef[..., None] * corrected_grad_w(pr, lmat), axis=1)
+
+
+def laplacian_weights(
+    pr: Pairs, variant: str, *, m: Array, rho: Array, rho0: float, kappa, h: float
+) -> Array:
+    """Pair weights a_ij with ⟨∇·(∇φ/ρ)⟩_i = Σ_j a_ij (φ_j − φ_i) (SPEC §5.3).
+
+    ``hl``: (κ/ρ0) V_j (W'' − W'/r); ``hl_kernel``: (1/ρ0) V_j (W'' + W'/r);
+    ``shao_lo``: −8 m_j/(ρ_i+ρ_j)² F r²/(r² + η²), η² = 0.01h². V_j = m_j/ρ0, so all are
+    symmetric for equal masses.
+    """
+    mj = gather(m, pr.j)
+    if variant == "hl":
+        return kappa * (mj / rho0) * (pr.d2w - pr.f) / rho0
+    if variant == "hl_kernel":
+        return (mj / rho0) * (pr.d2w + pr.f) / rho0
+    if variant == "shao_lo":
+        rhoj = gather(rho, pr.j)
+        rhoij = jnp.where(pr.valid, rho[:, None] + rhoj, 1.0)
+        eta2 = 0.01 * h * h
+        r2 = pr.r**2
+        return -8.0 * mj / rhoij**2 * pr.f * r2 / (r2 + eta2)
+    raise ValueError(f"laplacian = {variant!r} is not one of hl, hl_kernel, shao_lo")
+
+
+def apply_weights(a: Array, j: Array, phi: Array) -> Array:
+    """Σ_j a_ij (φ_j − φ_i)."""
+    return jnp.sum(a * (gather(phi, j) - phi[:, None]), axis=1)
+
+
+def viscous_acceleration(pr: Pairs, u: Array, rho: Array, m: Array, nu: float, h: float) -> Array:
+    """Morris viscosity ⟨ν∇²u⟩_i = Σ_j m_j 4ν/(ρ_i+ρ_j) (r_ij·∇W)/(r²+η²) u_ij [m/s²] (SPEC §4)."""
+    rhoj = gather(rho, pr.j)
+    rhoij = jnp.where(pr.valid, rho[:, None] + rhoj, 1.0)
+    r2 = pr.r**2
+    coef = gather(m, pr.j) * 4.0 * nu / rhoij * pr.f * r2 / (r2 + 0.01 * h * h)
+    uij = u[:, None, :] - gather(u, pr.j)
+    return jnp.sum(coef[..., None] * uij, axis=1)
+
+
+def interpolate(points: Array, r: Array, phi: Array, volume: Array, h: float, mask: Array) -> Array:
+    """Shepard-normalised kernel interpolation Σ V_j φ_j W / Σ V_j W at arbitrary points.
+
+    Brute force over all particles (P × N work): meant for a handful of probes.
+    """
+    d = points[:, None, :] - r[None, :, :]
+    dist = jnp.sqrt(jnp.sum(d * d, axis=-1))
+    wv = kernel.w(dist, h) * jnp.where(mask, volume, 0.0)[None, :]
+    den = jnp.sum(wv, axis=1)
+    return jnp.sum(wv * phi[None, :], axis=1) / jnp.where(den > 0, den, 1.0)

@@ -1,0 +1,160 @@
+"""The pressure Poisson equation: free surface, wall rows and a matrix-free PCG (SPEC §5.5, §6).
+
+Unknowns are fluid and wall particles that are not on the free surface. Surface particles
+are Dirichlet p = 0 and drop out of interior rows; dummies are not part of the system and get
+a hydrostatic extrapolation after the solve. The operator K = −A is symmetric positive
+definite after the Dirichlet elimination, so Jacobi-preconditioned CG applies. The solve is
+wrapped in ``lax.custom_linear_solve``: its derivative is another (transposed) solve, never
+an unrolled loop.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax import Array, lax
+
+from jisph.operators import gather
+from jisph.state import Kind
+
+
+class SolveInfo(NamedTuple):
+    iterations: Array
+    residual: Array  # ‖b − Kx‖ / ‖b‖
+    converged: Array
+
+
+def free_surface(rho: Array, kind: Array, beta, rho0: float) -> Array:
+    """Surface flag ρ*_i < β ρ0 for PPE particles (fluid, wall, body) (SPEC §6.1)."""
+    return (rho < beta * rho0) & in_ppe(kind)
+
+
+def in_ppe(kind: Array) -> Array:
+    """Particles that take part in the PPE stencil (everything but dummies)."""
+    return kind != Kind.DUMMY
+
+
+class System(NamedTuple):
+    """The reduced PPE system.
+
+    a: (N, K) symmetric pair weights of the Laplacian over *all* pairs; j: neighbour index;
+    unknown: rows solved for (fluid and wall particles off the free surface);
+    group: each dummy's wall particle (itself for every other particle); dummy: dummy flag.
+
+    With ``lump`` the dummies are slaved to their wall particle, p_d = p_w + c_d (the SPEC §6.2
+    extrapolation), and their rows are added to the wall's row: K_red = Pᵀ K P. This keeps K
+    symmetric and makes the wall rows carry the whole boundary flux; without it the dummy
+    columns are dropped (a truncated, Neumann-like wall row).
+    """
+
+    a: Array
+    j: Array
+    unknown: Array
+    group: Array
+    dummy: Array
+    lump: bool
+
+
+def _expand(sys: System, x: Array) -> Array:
+    """P x: unknowns as they are, each dummy its wall's value, Dirichlet rows 0."""
+    xu = jnp.where(sys.unknown, x, 0.0)
+    return xu[sys.group] if sys.lump else xu
+
+
+def _restrict(sys: System, z: Array) -> Array:
+    """Pᵀ z: dummy rows added to their wall's row."""
+    if not sys.lump:
+        return z
+    return z + jax.ops.segment_sum(jnp.where(sys.dummy, z, 0.0), sys.group, z.shape[0])
+
+
+def full_laplacian(a: Array, j: Array, y: Array) -> Array:
+    """(K y)_i = Σ_j a_ij (y_i − y_j) for every particle."""
+    return jnp.sum(a, axis=1) * y - jnp.sum(a * gather(y, j), axis=1)
+
+
+def make_operator(sys: System):
+    """K_red x (SPD), and its diagonal for Jacobi. Non-unknown rows are the identity."""
+
+    def matvec(x: Array) -> Array:
+        z = _restrict(sys, full_laplacian(sys.a, sys.j, _expand(sys, x)))
+        return jnp.where(sys.unknown, z, x)
+
+    if sys.lump:
+        cross = jnp.where(gather(sys.group, sys.j) != sys.group[:, None], sys.a, 0.0)
+    else:
+        cross = sys.a
+    diag = _restrict(sys, jnp.sum(cross, axis=1))
+    return matvec, jnp.where(sys.unknown, diag, 1.0)
+
+
+def reduce_rhs(sys: System, source: Array, offset: Array) -> Array:
+    """Right-hand side of K_red x = Pᵀ(−S − K c) for Σ_j a_ij (p_j − p_i) = S_i, p = Px + c."""
+    b = -source - full_laplacian(sys.a, sys.j, offset)
+    return jnp.where(sys.unknown, _restrict(sys, b), 0.0)
+
+
+def expand_solution(sys: System, x: Array, offset: Array) -> Array:
+    """Full pressure p = P x + c (dummies get their wall's value plus the offset c)."""
+    return _expand(sys, x) + offset
+
+
+def pcg(matvec, b: Array, x0: Array, diag: Array, *, tol: float, maxiter: int):
+    """Jacobi-preconditioned conjugate gradients; stops at ‖r‖ ≤ tol‖b‖ or maxiter."""
+    bnorm = jnp.sqrt(jnp.vdot(b, b))
+    tiny = jnp.finfo(b.dtype).tiny
+    thresh = tol * jnp.maximum(bnorm, tiny)
+    dinv = jnp.where(diag != 0, 1.0 / diag, 1.0)
+    r = b - matvec(x0)
+    z = dinv * r
+    state = (x0, r, z, jnp.vdot(r, z), jnp.asarray(0, jnp.int32))
+
+    def cond(s):
+        _, r, _, _, k = s
+        return (jnp.sqrt(jnp.vdot(r, r)) > thresh) & (k < maxiter)
+
+    def body_cg(s):
+        x, r, p_dir, rz, k = s
+        ap = matvec(p_dir)
+        pap = jnp.vdot(p_dir, ap)
+        alpha = rz / jnp.where(pap != 0, pap, tiny)
+        x = x + alpha * p_dir
+        r = r - alpha * ap
+        z = dinv * r
+        rz_new = jnp.vdot(r, z)
+        p_dir = z + (rz_new / jnp.where(rz != 0, rz, tiny)) * p_dir
+        return x, r, p_dir, rz_new, k + 1
+
+    x, r, _, _, k = lax.while_loop(cond, body_cg, state)
+    res = jnp.sqrt(jnp.vdot(r, r)) / jnp.maximum(bnorm, tiny)
+    return x, SolveInfo(iterations=k, residual=res, converged=res <= tol)
+
+
+def solve(sys: System, source: Array, offset: Array, x0: Array, *, tol: float, maxiter: int):
+    """Pressure for the PPE Σ_j a_ij (p_j − p_i) = S_i, warm-started from x0.
+
+    offset: the dummies' c_d (zero elsewhere). Differentiated implicitly: the derivative of
+    the solve is a second PCG solve with the (symmetric) operator.
+    """
+    matvec, diag = make_operator(sys)
+    rhs = reduce_rhs(sys, source, offset)
+    x0 = lax.stop_gradient(jnp.where(sys.unknown, x0, 0.0))
+    diag_c = lax.stop_gradient(diag)
+
+    def fwd_solve(mv, b):
+        return pcg(mv, b, x0, diag_c, tol=tol, maxiter=maxiter)
+
+    def adj_solve(mv, b):
+        return pcg(mv, b, jnp.zeros_like(b), diag_c, tol=tol, maxiter=maxiter)
+
+    x, info = lax.custom_linear_solve(
+        matvec, rhs, fwd_solve, adj_solve, symmetric=True, has_aux=True
+    )
+    return expand_solution(sys, x, offset), jax.tree_util.tree_map(lax.stop_gradient, info)
+
+
+def dummy_offset(r: Array, dummy: Array, group: Array, accel: Array, rho0: float) -> Array:
+    """c_d = ρ0 (b − a_w)·(r_d − r_w) for dummies, 0 elsewhere (SPEC §6.2); accel = b − a_w."""
+    return jnp.where(dummy, rho0 * ((r - r[group]) @ accel), 0.0)

@@ -1,0 +1,307 @@
+"""Building a scene: fluid lattices, tanks with wall and dummy layers, gravity, probes.
+
+Geometry convention (the one under which the discrete hydrostatic solution equals
+ρ0 g (H − y)): boundary particles sit *on* the wall lines, the first fluid particles one dx
+inside, and the free-surface (Dirichlet) particles on the water line. A tank of width W with
+water depth H therefore holds fluid at x = dx … W − dx, y = dx … H.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import jax.numpy as jnp
+import numpy as np
+
+from jisph.state import Kind
+from jisph.step import Physics, Probe
+
+G = 9.81  # m/s²
+
+
+def constant_gravity(g: float = G) -> Callable:
+    """Body force (0, −g) [m/s²], constant in time."""
+
+    def gravity(t):
+        return jnp.asarray([0.0, -g])
+
+    gravity.description = f"constant g = {g}"
+    return gravity
+
+
+def lattice(lower, upper, dx: float) -> np.ndarray:
+    """Points lower + (i, j)·dx for every point inside [lower, upper] (both ends included)."""
+    lo = np.asarray(lower, float)
+    hi = np.asarray(upper, float)
+    n = np.floor((hi - lo) / dx + 1e-9).astype(int) + 1
+    if np.any(n < 1):
+        raise ValueError(f"empty lattice: lower {tuple(lo)} is above upper {tuple(hi)}")
+    xs = lo[0] + dx * np.arange(n[0])
+    ys = lo[1] + dx * np.arange(n[1])
+    gx, gy = np.meshgrid(xs, ys, indexing="ij")
+    return np.stack([gx.ravel(), gy.ravel()], axis=1)
+
+
+@dataclass
+class _Block:
+    r: np.ndarray
+    kind: int
+    u: np.ndarray
+    normal: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A built scene: initial particles (NumPy) and everything static the step needs."""
+
+    name: str
+    r: np.ndarray
+    u: np.ndarray
+    p: np.ndarray
+    kind: np.ndarray
+    wall_of: np.ndarray
+    normal: np.ndarray  # (N, 2) wall normal into the fluid for boundary particles, else 0
+    physics: Physics
+    probes: tuple[Probe, ...]
+    lower: tuple[float, float]
+    upper: tuple[float, float]
+    h_over_dx: float
+    config: dict = field(default_factory=dict)
+    theory: dict = field(default_factory=dict)  # probe name -> t [s] -> expected p [Pa]
+    t_limit: tuple[float, str] | None = None  # (latest allowed t_end [s], why)
+
+    @property
+    def n(self) -> int:
+        return int(self.r.shape[0])
+
+    def count(self, kind: Kind) -> int:
+        return int(np.sum(self.kind == kind))
+
+    def summary(self) -> str:
+        return (
+            f"{self.name}: {self.n} particles ({self.count(Kind.FLUID)} fluid, "
+            f"{self.count(Kind.WALL)} wall, {self.count(Kind.DUMMY)} dummy), dx = {self.physics.dx} m"
+        )
+
+
+class SceneBuilder:
+    """Assemble a scene step by step; :meth:`build` validates it.
+
+    dx: lattice spacing [m] (> 0); h_over_dx: smoothing length ratio in [1, 2], which sets the
+    number of wall layers ceil(2h/dx); rho0: fluid density [kg/m³].
+    """
+
+    def __init__(self, *, dx: float, h_over_dx: float = 1.3, rho0: float = 1000.0, name="custom"):
+        if not dx > 0:
+            raise ValueError(f"dx = {dx} must be > 0 (metres)")
+        if not 1.0 <= h_over_dx <= 2.0:
+            raise ValueError(f"h_over_dx = {h_over_dx} is outside the allowed range [1, 2]")
+        self.dx = float(dx)
+        self.h_over_dx = float(h_over_dx)
+        self.rho0 = float(rho0)
+        self.name = name
+        self._blocks: list[_Block] = []
+        self._tank: tuple[float, float, float, float] | None = None
+        self._gravity: Callable | None = None
+        self._nu = 0.0
+        self._probes: list[tuple] = []
+        self._domain_pad: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+        self._dt: float | None = None
+        self._dt_max: float = math.inf
+        self._pressure: Callable | None = None
+        self.config: dict = {"dx": self.dx, "h_over_dx": self.h_over_dx, "rho0": self.rho0}
+
+    @property
+    def layers(self) -> int:
+        """Boundary layers covering the support: ceil(2h/dx) (SPEC §3)."""
+        return int(math.ceil(2.0 * self.h_over_dx - 1e-9))
+
+    def add_fluid(
+        self,
+        lower,
+        upper,
+        *,
+        jitter: float = 0.0,
+        seed: int = 0,
+        velocity: Callable[[np.ndarray], np.ndarray] | None = None,
+    ) -> SceneBuilder:
+        """Fluid particles on the lattice from ``lower`` to ``upper`` [m] (particle centres,
+        both included). jitter ε in [0, 0.5): each particle is displaced by a uniform offset
+        in ±ε·dx per axis, drawn with ``seed``. velocity: r (n, 2) → u (n, 2) [m/s].
+        """
+        if not 0.0 <= jitter < 0.5:
+            raise ValueError(f"jitter = {jitter} is outside the allowed range [0, 0.5)")
+        r = lattice(lower, upper, self.dx)
+        if jitter > 0:
+            rng = np.random.default_rng(seed)
+            r = r + rng.uniform(-jitter, jitter, size=r.shape) * self.dx
+        u = np.zeros_like(r) if velocity is None else np.asarray(velocity(r), float)
+        if u.shape != r.shape:
+            raise ValueError(f"velocity(r) must return shape {r.shape}, got {u.shape}")
+        self._blocks.append(_Block(r=r, kind=Kind.FLUID, u=u))
+        self.config.setdefault("fluid", []).append(
+            {"lower": list(map(float, lower)), "upper": list(map(float, upper)),
+             "jitter": jitter, "seed": seed}
+        )
+        return self
+
+    def add_tank(self, *, width: float, height: float, x0: float = 0.0, y0: float = 0.0):
+        """An open-top rectangular tank: wall particles on x = x0, x = x0+width (up to
+        y0+height) and y = y0, with ceil(2h/dx) − 1 dummy layers outside."""
+        if not width > 0 or not height > 0:
+            raise ValueError(f"tank width = {width} and height = {height} must be > 0 (metres)")
+        dx, n_l = self.dx, self.layers
+        x1, y1 = x0 + width, y0 + height
+        pts = lattice((x0 - (n_l - 1) * dx, y0 - (n_l - 1) * dx), (x1 + (n_l - 1) * dx, y1), dx)
+        eps = 1e-6 * dx
+        inside = (pts[:, 0] > x0 + eps) & (pts[:, 0] < x1 - eps) & (pts[:, 1] > y0 + eps)
+        pts = pts[~inside]
+        on_wall = (
+            (np.abs(pts[:, 0] - x0) < eps) | (np.abs(pts[:, 0] - x1) < eps)
+        ) & (pts[:, 1] > y0 - eps)
+        on_wall |= (np.abs(pts[:, 1] - y0) < eps) & (pts[:, 0] > x0 - eps) & (pts[:, 0] < x1 + eps)
+        wall = pts[on_wall]
+        # inward normals: +y on the bottom, ±x on the sides, the diagonal at the two corners
+        nrm = np.zeros_like(wall)
+        nrm[np.abs(wall[:, 1] - y0) < eps, 1] = 1.0
+        nrm[np.abs(wall[:, 0] - x0) < eps, 0] = 1.0
+        nrm[np.abs(wall[:, 0] - x1) < eps, 0] = -1.0
+        nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+        self._blocks.append(_Block(r=wall, kind=Kind.WALL, u=np.zeros_like(wall), normal=nrm))
+        dum = pts[~on_wall]
+        self._blocks.append(_Block(r=dum, kind=Kind.DUMMY, u=np.zeros_like(dum)))
+        self._tank = (x0, y0, x1, y1)
+        self.config["tank"] = {"x0": x0, "y0": y0, "width": width, "height": height}
+        return self
+
+    def set_gravity(self, gravity: Callable | float | None) -> SceneBuilder:
+        """Gravity: a float g [m/s²] for (0, −g), or t → (2,) body force, or None."""
+        if isinstance(gravity, int | float):
+            gravity = constant_gravity(float(gravity))
+        self._gravity = gravity
+        self.config["gravity"] = getattr(gravity, "description", repr(gravity))
+        return self
+
+    def set_viscosity(self, nu: float) -> SceneBuilder:
+        """Kinematic viscosity ν [m²/s] (water 1e-6); 0 switches the term off."""
+        if nu < 0:
+            raise ValueError(f"nu = {nu} must be >= 0 (m²/s)")
+        self._nu = float(nu)
+        self.config["nu"] = nu
+        return self
+
+    def set_time_step(self, *, dt: float | None = None, dt_max: float | None = None):
+        """Fixed step dt [s], or a cap dt_max [s] on the adaptive step."""
+        if dt is not None and not dt > 0:
+            raise ValueError(f"dt = {dt} must be > 0 (seconds)")
+        if dt_max is not None and not dt_max > 0:
+            raise ValueError(f"dt_max = {dt_max} must be > 0 (seconds)")
+        self._dt = dt
+        if dt_max is not None:
+            self._dt_max = dt_max
+        self.config.update({"dt": dt, "dt_max": None if dt_max is None else dt_max})
+        return self
+
+    def set_initial_pressure(self, fn: Callable[[np.ndarray], np.ndarray]) -> SceneBuilder:
+        """Initial pressure p(r) [Pa] for the fluid (default 0)."""
+        self._pressure = fn
+        return self
+
+    def pad_domain(self, left=0.0, right=0.0, bottom=0.0, top=0.0) -> SceneBuilder:
+        """Room [m] the particles may move into beyond their initial bounding box."""
+        self._domain_pad = (left, right, bottom, top)
+        return self
+
+    def probe_particle(self, name: str, near, kind: Kind | None = None) -> SceneBuilder:
+        """Record the pressure of the particle (of ``kind``, if given) nearest to ``near``."""
+        self._probes.append(("particle", name, tuple(map(float, near)), kind))
+        return self
+
+    def probe_point(self, name: str, point) -> SceneBuilder:
+        """Record the kernel-interpolated (Shepard) pressure at ``point`` [m]."""
+        self._probes.append(("point", name, tuple(map(float, point)), None))
+        return self
+
+    def build(self) -> Scene:
+        """Validate and freeze the scene."""
+        if not self._blocks or not any(b.kind == Kind.FLUID for b in self._blocks):
+            raise ValueError("the scene has no fluid particles: call add_fluid first")
+        r = np.concatenate([b.r for b in self._blocks])
+        u = np.concatenate([b.u for b in self._blocks])
+        kind = np.concatenate([np.full(len(b.r), b.kind, np.int32) for b in self._blocks])
+        fluid = kind == Kind.FLUID
+        dx = self.dx
+        if self._tank is not None:
+            x0, y0, x1, y1 = self._tank
+            rf = r[fluid]
+            out = (rf[:, 0] <= x0) | (rf[:, 0] >= x1) | (rf[:, 1] <= y0)
+            if np.any(out):
+                i = int(np.flatnonzero(out)[0])
+                raise ValueError(
+                    f"fluid particle at {tuple(np.round(rf[i], 6))} is outside the tank "
+                    f"x in ({x0}, {x1}), y > {y0}"
+                )
+            bnd = r[~fluid]
+            dmin = _min_distance(rf, bnd)
+            if dmin < 0.5 * dx:
+                raise ValueError(
+                    f"fluid comes within {dmin:.3g} m of the tank walls (minimum 0.5 dx = "
+                    f"{0.5 * dx:.3g} m): keep fluid at least one dx inside the walls"
+                )
+        wall_of = np.arange(len(r))
+        dummies = np.flatnonzero(kind == Kind.DUMMY)
+        walls = np.flatnonzero(kind == Kind.WALL)
+        if len(dummies):
+            wall_of[dummies] = walls[_nearest(r[dummies], r[walls])]
+        normal = np.concatenate(
+            [b.normal if b.normal is not None else np.zeros_like(b.r) for b in self._blocks]
+        )
+        normal[dummies] = normal[wall_of[dummies]]
+        p = np.zeros(len(r))
+        if self._pressure is not None:
+            p[fluid] = np.asarray(self._pressure(r[fluid]), float)
+        probes = []
+        for kind_p, name, pt, pk in self._probes:
+            if kind_p == "particle":
+                cand = np.arange(len(r)) if pk is None else np.flatnonzero(kind == pk)
+                if len(cand) == 0:
+                    raise ValueError(f"probe {name!r}: no particle of kind {pk!r}")
+                i = int(cand[_nearest(np.asarray([pt]), r[cand])[0]])
+                probes.append(Probe(name=name, index=i))
+            else:
+                probes.append(Probe(name=name, point=pt))
+        names = [p_.name for p_ in probes]
+        if len(set(names)) != len(names):
+            raise ValueError(f"probe names must be unique, got {names}")
+        lo = r.min(axis=0) - np.array(self._domain_pad[0::2])
+        hi = r.max(axis=0) + np.array(self._domain_pad[1::2])
+        physics = Physics(
+            dx=dx, rho0=self.rho0, nu=self._nu, gravity=self._gravity, dt=self._dt,
+            dt_max=self._dt_max,
+        )
+        return Scene(
+            name=self.name, r=r, u=u, p=p, kind=kind, wall_of=wall_of, normal=normal,
+            physics=physics,
+            probes=tuple(probes), lower=tuple(lo), upper=tuple(hi), h_over_dx=self.h_over_dx,
+            config=dict(self.config),
+        )
+
+
+def _nearest(a: np.ndarray, b: np.ndarray, chunk: int = 2048) -> np.ndarray:
+    out = np.empty(len(a), dtype=np.int64)
+    for s in range(0, len(a), chunk):
+        d = np.sum((a[s : s + chunk, None, :] - b[None, :, :]) ** 2, axis=-1)
+        out[s : s + chunk] = np.argmin(d, axis=1)
+    return out
+
+
+def _min_distance(a: np.ndarray, b: np.ndarray, chunk: int = 2048) -> float:
+    if len(a) == 0 or len(b) == 0:
+        return math.inf
+    best = math.inf
+    for s in range(0, len(a), chunk):
+        d = np.sum((a[s : s + chunk, None, :] - b[None, :, :]) ** 2, axis=-1)
+        best = min(best, float(np.sqrt(d.min())))
+    return best

@@ -1,0 +1,294 @@
+"""The CISPH-HS-HL-ECS time step n → n+1 as a pure function (SPEC §4).
+
+:func:`make_step` assembles the step from a :class:`~jisph.model.Model` (which gradient,
+which post-corrector transforms) and a :class:`Physics` description of the scene (only what
+the scene has: walls, gravity, viscosity). The result is a pure function of
+``(state, neighbours, params)`` ready for ``jit``/``lax.scan``/``vmap``/``grad``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+
+from jisph import operators as ops
+from jisph import ppe
+from jisph.model import Model, ModelParams
+from jisph.neighbours import NeighbourSearch
+from jisph.state import Kind, Particles, SimState, StepInfo
+from jisph.transforms import dynamic_stabilizer, gc_gradient, gc_renormalisation
+
+
+@dataclass(frozen=True, kw_only=True)
+class Physics:
+    """Static physical setup of a scene (SI units).
+
+    dx: initial spacing [m]; rho0: reference density [kg/m³]; nu: kinematic viscosity
+    [m²/s] (0 switches viscosity off); gravity: t [s] → body-force vector (2,) [m/s²], or
+    None for none; dt: fixed step [s] or None for the adaptive one; dt_max: cap on the
+    adaptive step [s]; cg_tol: PCG relative residual (None: 1e-8 in float64, 1e-6 in float32);
+    cg_maxiter: PCG iteration cap.
+    """
+
+    dx: float
+    rho0: float = 1000.0
+    nu: float = 0.0
+    gravity: Callable[[Array], Array] | None = None
+    dt: float | None = None
+    dt_max: float = math.inf
+    cg_tol: float | None = None
+    cg_maxiter: int = 5000
+
+    def __post_init__(self):
+        if not self.dx > 0:
+            raise ValueError(f"dx = {self.dx} must be > 0 (metres)")
+        if not self.rho0 > 0:
+            raise ValueError(f"rho0 = {self.rho0} must be > 0 (kg/m³)")
+        if self.nu < 0:
+            raise ValueError(f"nu = {self.nu} must be >= 0 (m²/s)")
+        if self.dt is not None and not self.dt > 0:
+            raise ValueError(f"dt = {self.dt} must be > 0 (seconds) or None")
+        if not self.dt_max > 0:
+            raise ValueError(f"dt_max = {self.dt_max} must be > 0 (seconds)")
+        if self.cg_maxiter < 1:
+            raise ValueError(f"cg_maxiter = {self.cg_maxiter} must be >= 1")
+
+
+class Probe(NamedTuple):
+    """A pressure probe: at a particle (``index``) or kernel-interpolated at ``point`` [m]."""
+
+    name: str
+    index: int | None = None
+    point: tuple[float, float] | None = None
+
+
+
+def _default_tol(dtype) -> float:
+    return 1e-8 if jnp.dtype(dtype) == jnp.float64 else 1e-6
+
+
+def make_step(
+    *,
+    model: Model,
+    physics: Physics,
+    search: NeighbourSearch,
+    kind: np.ndarray,
+    wall_of: np.ndarray | None = None,
+    probes: tuple[Probe, ...] = (),
+    t_end: float | None = None,
+    dtype=jnp.float64,
+) -> Callable:
+    """Build ``step(state, nbrs, params) -> (state, nbrs, info, probe_values)``.
+
+    kind: the particle kinds, fixed for the run (they decide what code is built);
+    wall_of: for each dummy, its nearest wall particle (SPEC §6.2); probes: what to record;
+    t_end: if given, the last step is shortened to land on it and later steps do nothing.
+    """
+    kind = np.asarray(kind)
+    h = model.h_over_dx * physics.dx
+    rho0 = physics.rho0
+    dx = physics.dx
+    has_walls = bool(np.any((kind == Kind.WALL) | (kind == Kind.DUMMY)))
+    has_dummies = bool(np.any(kind == Kind.DUMMY))
+    if has_dummies and wall_of is None:
+        raise ValueError("wall_of is required when the scene has dummy particles")
+    wall_of_j = jnp.asarray(wall_of if wall_of is not None else np.arange(len(kind)))
+    tol = physics.cg_tol if physics.cg_tol is not None else _default_tol(dtype)
+    gravity = physics.gravity
+    nu = physics.nu
+    fluid_np = kind == Kind.FLUID
+    kind_j = jnp.asarray(kind, dtype=jnp.int32)
+    fluid = jnp.asarray(fluid_np)
+    ppe_j = ppe.in_ppe(kind_j)
+    dummy = kind_j == Kind.DUMMY
+    boundary = (kind_j == Kind.WALL) | dummy
+    probe_idx = [p.index for p in probes if p.point is None]
+    probe_pts = [p.point for p in probes if p.point is not None]
+    order = [i for i, p in enumerate(probes) if p.point is None] + [
+        i for i, p in enumerate(probes) if p.point is not None
+    ]
+    inverse_order = np.argsort(order)
+
+    if model.gradient == "gc":
+
+        def renormalise(m):
+            return gc_renormalisation(m, model.det_min, model.gc_safeguard)
+
+        pressure_gradient = gc_gradient
+    else:
+
+        def renormalise(m):
+            return ops.renormalisation(m, model.det_min)
+
+        pressure_gradient = ops.cisph_gradient
+
+    def body_force(t):
+        if gravity is None:
+            return jnp.zeros(2, dtype=dtype)
+        return jnp.asarray(gravity(t), dtype=dtype)
+
+    def time_step(p: Particles, t):
+        """Δt = min(C_u dx/max|u|, 0.125h²/ν, 0.25 sqrt(h/max|a|), Δt_max), SPEC §4."""
+        if physics.dt is not None:
+            return jnp.asarray(physics.dt, dtype)
+        umax = jnp.max(jnp.where(fluid, jnp.linalg.norm(p.u, axis=1), 0.0))
+        tiny = jnp.asarray(1e-30, dtype)
+        dt = jnp.minimum(model.courant * dx / jnp.maximum(umax, tiny), physics.dt_max)
+        if nu > 0:
+            dt = jnp.minimum(dt, 0.125 * h * h / nu)
+        if gravity is not None:
+            amax = jnp.linalg.norm(body_force(t))
+            dt = jnp.minimum(dt, 0.25 * jnp.sqrt(h / jnp.maximum(amax, tiny)))
+        return dt
+
+    def probe_values(p: Particles):
+        vals = []
+        if probe_idx:
+            vals.append(p.p[jnp.asarray(probe_idx)])
+        if probe_pts:
+            vol = p.m / jnp.where(fluid, p.rho, rho0)
+            vals.append(
+                ops.interpolate(jnp.asarray(probe_pts, dtype), p.r, p.p, vol, h, ppe_j | ~fluid)
+            )
+        if not vals:
+            return jnp.zeros((0,), dtype)
+        return jnp.concatenate(vals)[jnp.asarray(inverse_order)]
+
+    def step(state: SimState, nbrs, params: ModelParams):
+        pn = state.particles
+        t = state.t
+        dt_nominal = time_step(pn, t)
+        if t_end is not None:
+            remaining = t_end - t
+            nsub = jnp.maximum(jnp.ceil(remaining / dt_nominal - 1e-6), 1.0)
+            active = remaining > 1e-9 * dt_nominal
+            dt = jnp.where(active, remaining / nsub, dt_nominal)
+        else:
+            active = jnp.asarray(True)
+            dt = dt_nominal
+
+        # 0–1: neighbours and ECS ingredients at level n
+        nbrs = search.update(pn.r, nbrs)
+        pr_n = ops.make_pairs(pn.r, nbrs.idx, h)
+        rho_n = ops.summation_density(pr_n, pn.m, h)
+        e = (rho_n - rho0) / rho0
+        e = jnp.where(rho_n < params.beta * rho0, 0.0, e)  # deficient at the surface
+        d_n = ops.density_rate(pr_n, pn.u, pn.m) / rho0
+
+        # 2: predictor (walls keep their prescribed, here fixed, motion)
+        g = body_force(t)
+        acc = jnp.broadcast_to(g, pn.u.shape)
+        if nu > 0:
+            acc = acc + ops.viscous_acceleration(pr_n, pn.u, rho_n, pn.m, nu, h)
+        u_star = jnp.where(fluid[:, None], pn.u + dt * acc, pn.u)
+        r_star = jnp.where(fluid[:, None], pn.r + dt * u_star, pn.r)
+
+        # 3: neighbours, density and free surface at r*
+        nbrs = search.update(r_star, nbrs)
+        pr = ops.make_pairs(r_star, nbrs.idx, h)
+        rho_s = ops.summation_density(pr, pn.m, h)
+        surface = ppe.free_surface(rho_s, kind_j, params.beta, rho0)
+        unknown = ppe_j & ~surface
+
+        # 4: PPE for p^{n+1}
+        lump = has_dummies and model.wall_rows == "lumped"
+        if lump:
+            # A fluid–boundary pair term is a flux through the wall: with the dummies slaved to
+            # their wall (full stencils in fluid rows) it belongs in the wall's row. The pair
+            # term is symmetric, so the boundary row takes it twice and the fluid row not at all.
+            bj = ops.gather(boundary, pr.j)
+            pw = jnp.where(boundary[:, None] == bj, 1.0, jnp.where(boundary[:, None], 2.0, 0.0))
+        else:
+            pw = None
+        source = ops.hs_source(ops.density_rate(pr, u_star, pn.m, pw), rho0, dt)
+        if model.ecs:
+            # dummies have a truncated density by construction: no ECS there
+            source = source + jnp.where(dummy, 0.0, ops.ecs_source(e, d_n, dt))
+        a = ops.laplacian_weights(
+            pr, model.laplacian, m=pn.m, rho=rho_s, rho0=rho0, kappa=params.kappa, h=h
+        )
+        if lump:
+            # Boundary groups couple only through the fluid: a wall row is then a pure Neumann
+            # row, and groups that share no fluid neighbour (the corner block and the side
+            # walls, say) exchange no spurious flux. A group that touches no fluid is Dirichlet.
+            a = jnp.where(boundary[:, None] & bj, 0.0, a)
+            contact = jnp.sum(jnp.where(ops.gather(fluid, pr.j), a, 0.0), axis=1)
+            contact = contact + jax.ops.segment_sum(
+                jnp.where(dummy, contact, 0.0), wall_of_j, contact.shape[0]
+            )
+            unknown = unknown & (fluid | (contact > 0))
+        else:
+            a = jnp.where(ops.gather(ppe_j, pr.j), a, 0.0)
+        system = ppe.System(a=a, j=pr.j, unknown=unknown, group=wall_of_j, dummy=dummy, lump=lump)
+        offset = (
+            ppe.dummy_offset(r_star, dummy, wall_of_j, g, rho0)
+            if has_dummies
+            else jnp.zeros_like(pn.p)
+        )
+        p_new, info = ppe.solve(
+            system, source, offset, pn.p, tol=tol, maxiter=physics.cg_maxiter
+        )
+        if model.clamp_negative:
+            p_new = jnp.maximum(p_new, 0.0)
+
+        # 5: corrector, gradient at r* (walls/dummies carry ρ0: their summation density is
+        # truncated at the outer layer and would inflate p_j/ρ_j²)
+        rho_g = jnp.where(fluid, rho_s, rho0)
+        vol = pn.m / rho_g
+        mmat = ops.correction_matrix(pr, vol)
+        lmat, det = renormalise(mmat)
+        grad_p = pressure_gradient(pr, p_new, rho_g, pn.m, lmat)
+        u_new = jnp.where(fluid[:, None], u_star - dt * grad_p, u_star)
+        r_new = jnp.where(fluid[:, None], pn.r + dt * u_new, pn.r)
+
+        # 6: DS
+        ds_frac = jnp.asarray(0.0, dtype)
+        if model.ds:
+            res = dynamic_stabilizer(
+                r_new,
+                u_new,
+                j=pr.j,
+                r_ref=r_star,
+                movable=fluid,
+                rho_ref=jnp.full_like(rho_s, rho0),
+                d0=pn.d0,
+                dt=dt,
+                alpha=params.alpha_ds,
+                cutoff=2.0 * h,
+                direction=model.ds_direction,
+            )
+            r_new, u_new, ds_frac = res.r, res.u, res.active_fraction
+
+        new = Particles(
+            r=r_new, u=u_new, p=p_new, rho=rho_s, m=pn.m, kind=pn.kind, d0=pn.d0, surface=surface
+        )
+        new = jax.tree_util.tree_map(lambda a_, b_: jnp.where(active, a_, b_), new, pn)
+        t_new = jnp.where(active, t + dt, t)
+        out = SimState(particles=new, t=t_new, step=state.step + active.astype(state.step.dtype))
+        finite = jnp.all(jnp.isfinite(new.r)) & jnp.all(jnp.isfinite(new.u))
+        finite = finite & jnp.all(jnp.isfinite(new.p))
+        speed = jnp.max(jnp.where(fluid, jnp.linalg.norm(new.u, axis=1), 0.0))
+        step_info = StepInfo(
+            t=t_new,
+            dt=jnp.where(active, dt, 0.0),
+            cg_iters=info.iterations,
+            cg_residual=info.residual,
+            cg_converged=info.converged | ~active,
+            n_surface=jnp.sum(surface),
+            max_speed=speed,
+            ds_active_fraction=ds_frac,
+            min_det_m=jnp.min(jnp.where(fluid, det, jnp.inf)),
+            finite=finite,
+        )
+        return out, nbrs, step_info, probe_values(new)
+
+    step.probe_values = probe_values
+    step.time_step = time_step
+    return step

@@ -1,0 +1,85 @@
+"""DS: the Dynamic Stabilizer, a minimal pairwise repulsion after the corrector (SPEC §8).
+
+Reference density in Π_ij: the material density of each particle (ρ0 for fluid). With
+equal-mass particles this makes the split ½ and conserves linear momentum exactly; the
+summation density would not (m_i a_i + m_j a_j ∝ ρ_i − ρ_j).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+from jax import Array
+
+from jisph.operators import gather
+
+
+class DSResult(NamedTuple):
+    r: Array
+    u: Array
+    active_fraction: Array
+
+
+def _unit(v: Array) -> tuple[Array, Array]:
+    n = jnp.sqrt(jnp.sum(v * v, axis=-1))
+    return v / jnp.where(n > 0, n, 1.0)[..., None], n
+
+
+def dynamic_stabilizer(
+    r: Array,
+    u: Array,
+    *,
+    j: Array,
+    r_ref: Array,
+    movable: Array,
+    rho_ref: Array,
+    d0: Array,
+    dt: Array,
+    alpha,
+    cutoff: float,
+    direction: str = "pre_corrector",
+) -> DSResult:
+    """Push every pair closer than d_ij = α(d_i + d_j)/2 apart to exactly d_ij along ê_ij.
+
+    r, u: post-corrector positions [m] and velocities [m/s]; j: (N, K) neighbour index;
+    r_ref: pre-corrector positions r* for ê (``pre_corrector``); movable: particles DS may
+    move (fluid); rho_ref: material density [kg/m³]; d0: initial spacing [m]; dt: step [s];
+    cutoff: kernel support 2h [m], the pair set the active fraction is counted over.
+    Applies a_i = −Σ_j Π_ij ê_ij as u += Δt a, r += Δt² a (SPEC §8, paper eq. 3–5).
+    """
+    n = r.shape[0]
+    real = j < n
+    rji = gather(r, j) - r[:, None, :]
+    dist = jnp.sqrt(jnp.sum(rji * rji, axis=-1))
+    dij = alpha * 0.5 * (d0[:, None] + gather(d0, j))
+
+    if direction == "pre_corrector":
+        e, en = _unit(gather(r_ref, j) - r_ref[:, None, :])
+    elif direction == "velocity":
+        uij = u[:, None, :] - gather(u, j)
+        e, en = _unit(uij)
+        # orient along r̃_j − r̃_i so that δ pushes the pair apart
+        e = e * jnp.where(jnp.sum(e * rji, axis=-1) < 0, -1.0, 1.0)[..., None]
+    else:
+        raise ValueError(f"ds_direction = {direction!r} is not one of pre_corrector, velocity")
+    e_fallback, _ = _unit(rji)
+    scale = jnp.maximum(dij, jnp.finfo(r.dtype).tiny)
+    e = jnp.where((en > 1e-6 * scale)[..., None], e, e_fallback)
+
+    r_par = jnp.sum(rji * e, axis=-1)
+    r_perp = rji - r_par[..., None] * e
+    perp2 = jnp.sum(r_perp * r_perp, axis=-1)
+    root = jnp.sqrt(jnp.maximum(dij * dij - perp2, 0.0))
+    delta = root - r_par
+    active = real & movable[:, None] & (dist < dij) & (delta > 0)
+
+    rho_i = rho_ref[:, None]
+    rho_j = gather(rho_ref, j)
+    split = jnp.where(gather(movable, j), rho_j / (rho_i + rho_j), 1.0)
+    shift = jnp.where(active, split * delta, 0.0)
+    disp = -jnp.sum(shift[..., None] * e, axis=1)  # Δt² a_i
+
+    n_pairs = jnp.sum(real & movable[:, None] & (dist < cutoff))
+    frac = jnp.sum(active) / jnp.maximum(n_pairs, 1)
+    return DSResult(r=r + disp, u=u + disp / dt, active_fraction=frac)
