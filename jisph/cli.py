@@ -30,26 +30,62 @@ def _parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run a scene, write run.h5 and a probe plot",
                        epilog=_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
-    r.add_argument("scene", help="scene name: " + ", ".join(SCENES))
-    r.add_argument("--model", default="MODEL1", help="MODEL1..MODEL4 (default MODEL1)")
+    r.add_argument("scene", nargs="?", default=None,
+                   help="scene name: " + ", ".join(SCENES) + " (or 'scene' in --config)")
+    r.add_argument("--config", default=None, metavar="FILE",
+                   help="JSON run configuration {\"scene\": ..., \"model\": ..., \"dx\": ..., "
+                        "\"t_end\": ...}; options given on the command line override it")
+    r.add_argument("--model", default=None, help="MODEL1..MODEL4 (default MODEL1)")
     r.add_argument("--dx", type=float, default=None, help="particle spacing [m]")
     r.add_argument("--t-end", type=float, default=None, help="simulated end time [s] (default 2.0)")
-    r.add_argument("--dtype", default="float64", choices=["float32", "float64"])
-    r.add_argument("--out", default="out", help="output directory (default ./out)")
+    r.add_argument("--dtype", default=None, choices=["float32", "float64"],
+                   help="default float64")
+    r.add_argument("--out", default=None, help="output directory (default ./out)")
     r.add_argument("--case", default=None, help="oscillating-gravity case, CASE1..CASE4")
     r.add_argument("--width", type=float, default=None, help="tank width [m]")
     r.add_argument("--depth", type=float, default=None, help="water depth [m]")
     r.add_argument("--snapshot-every", type=float, default=None, help="snapshot interval [s]")
+    r.add_argument("--checkpoint-every", type=float, default=None, metavar="SECONDS",
+                   help="write OUT/checkpoint.h5 every SECONDS of wall-clock time (0: every "
+                        "chunk) and at the end")
+    r.add_argument("--restart", default=None, metavar="CHECKPOINT",
+                   help="continue from a checkpoint (give the same scene options; --t-end "
+                        "defaults to the checkpointed run's)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
-    pl = sub.add_parser("plot", help="plot the probe histories of a run file")
+    pl = sub.add_parser("plot", help="plot the probe histories and snapshot frames of a run file")
     pl.add_argument("path", help="run.h5")
-    pl.add_argument("--out", default=None, help="PNG path (default beside the run file)")
+    pl.add_argument("--out", default=None, help="probe PNG path (default beside the run file)")
+    pl.add_argument("--frames", type=int, default=10, metavar="N",
+                    help="PNG frames of N snapshots spread evenly, particles coloured by "
+                         "pressure (default 10; 0: none)")
+    pl.add_argument("--frames-dir", default=None,
+                    help="directory of the frames (default <run>_frames beside the run file)")
+    pl.add_argument("--gif", action="store_true",
+                    help="also write <run>.gif, an animation of the same frames")
     return p
+
+
+def _apply_config(args) -> None:
+    """Fill the options not given on the command line from ``--config`` (jisph.io.load_config)."""
+    if args.config is not None:
+        from jisph.io import load_config
+
+        for k, v in load_config(args.config).items():
+            if getattr(args, k, None) in (None, False):
+                setattr(args, k, v)
+    if args.scene is None:
+        raise ValueError("no scene: give a scene name or a --config file with a 'scene' key")
+    args.model = "MODEL1" if args.model is None else args.model
+    args.dtype = "float64" if args.dtype is None else args.dtype
+    args.out = "out" if args.out is None else args.out
+    if args.dtype not in ("float32", "float64"):
+        raise ValueError(f"dtype = {args.dtype!r} is not one of float32, float64")
 
 
 def _run(args) -> int:
     import jax
 
+    _apply_config(args)
     if args.dtype == "float64":
         jax.config.update("jax_enable_x64", True)
     from jisph.driver import Simulation
@@ -57,7 +93,11 @@ def _run(args) -> int:
     from jisph.plotting import plot_probes
     from jisph.scenes import get_scene
 
-    model = get_model(args.model)
+    if isinstance(args.model, dict):
+        opts = dict(args.model)
+        model = get_model(opts.pop("name", "MODEL1"), **opts)
+    else:
+        model = get_model(args.model)
     build = get_scene(args.scene)
     kwargs = {"model": model}
     for k in ("dx", "case", "width", "depth"):
@@ -67,13 +107,25 @@ def _run(args) -> int:
                 raise ValueError(f"--{k} does not apply to scene {args.scene!r}")
             kwargs[k] = v
     scene = build(**kwargs)
-    t_end = 2.0 if args.t_end is None else args.t_end
     out = Path(args.out)
     sim = Simulation(scene, model, dtype=args.dtype)
     print(scene.summary())
-    print(f"model {model.name} ({model.describe()}), dtype {args.dtype}, t_end {t_end} s -> {out}")
-    res = sim.run(t_end, out=out / "run.h5", progress=not args.quiet,
-                  snapshot_every=args.snapshot_every)
+    ckpt = out / "checkpoint.h5" if args.checkpoint_every is not None or args.restart else None
+    kw = dict(out=out / "run.h5", progress=not args.quiet, checkpoint=ckpt,
+              checkpoint_every=args.checkpoint_every)
+    if args.snapshot_every is not None:
+        kw["snapshot_every"] = args.snapshot_every
+    if args.restart:
+        from jisph.checkpoint import restart
+
+        print(f"model {model.name} ({model.describe()}), dtype {args.dtype}, "
+              f"restarting from {args.restart} -> {out}")
+        res = restart(sim, args.restart, t_end=args.t_end, **kw)
+    else:
+        t_end = 2.0 if args.t_end is None else args.t_end
+        print(f"model {model.name} ({model.describe()}), dtype {args.dtype}, t_end {t_end} s "
+              f"-> {out}")
+        res = sim.run(t_end, **kw)
     png = plot_probes(out / "run.h5", out / "probes.png")
     print(f"{res.steps} steps in {res.wall_seconds:.1f} s ({res.steps_per_second:.1f} steps/s, "
           f"{scene.n} particles), mean CG iterations {res.info['cg_iters'].mean():.1f}")
@@ -92,11 +144,16 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "run":
             return _run(args)
         if args.command == "plot":
-            from jisph.plotting import plot_probes
+            from jisph.plotting import animate, plot_frames, plot_probes
 
             path = Path(args.path)
             png = plot_probes(path, Path(args.out) if args.out else path.with_suffix(".png"))
             print(f"wrote {png}")
+            frames = plot_frames(path, args.frames_dir, frames=args.frames)
+            if frames:
+                print(f"wrote {len(frames)} frame(s) to {frames[0].parent}")
+            if args.gif:
+                print(f"wrote {animate(path, frames=args.frames or None)}")
             return 0
     except (ValueError, OSError, RuntimeError) as exc:
         print(f"jisph: error: {exc}", file=sys.stderr)

@@ -179,11 +179,20 @@ class Simulation:
         on_cg_failure: str = "warn",
         state: SimState | None = None,
         params=None,
+        checkpoint=None,
+        checkpoint_every: float | None = None,
+        restart_from=None,
     ) -> RunResult:
         """Advance to ``t_end`` [s]; write ``out`` (HDF5) if given.
 
         snapshot_every: simulated seconds between particle snapshots (None: first and last).
         on_cg_failure: ``"warn"`` or ``"raise"`` when a PCG solve misses its tolerance.
+        checkpoint: checkpoint file (HDF5) written at chunk boundaries every
+        ``checkpoint_every`` wall-clock seconds (None: only at the end and when the run stops
+        on an exception; 0: after every chunk). restart_from: continue the run checkpointed
+        there (state, neighbour list, params, counters; its run file is continued in place
+        unless ``out`` names another); use the checkpointed chunk_steps to continue bit for
+        bit, or :func:`jisph.checkpoint.restart`, which does.
         """
         if not t_end > 0:
             raise ValueError(f"t_end = {t_end} must be > 0 (seconds)")
@@ -196,13 +205,22 @@ class Simulation:
             raise ValueError(f"on_cg_failure = {on_cg_failure!r} is not one of warn, raise")
         if snapshot_every is not None and not snapshot_every > 0:
             raise ValueError(f"snapshot_every = {snapshot_every} must be > 0 (seconds) or None")
+        resume = None
+        if restart_from is not None:
+            from jisph.checkpoint import load_checkpoint
+
+            if state is not None:
+                raise ValueError("pass either state= or restart_from=, not both")
+            resume = load_checkpoint(restart_from, self, chunk_steps=chunk_steps)
+            state, params = resume.state, resume.params if params is None else params
         state = self.initial_state() if state is None else state
         params = self.model.params if params is None else params
         params = jax.tree_util.tree_map(lambda v: jnp.asarray(v, self.dtype), params)
-        nbrs = self.nbrs
+        nbrs = self.nbrs if resume is None else resume.nbrs
         names = [p.name for p in self.scene.probes]
-        writer = None
-        if out is not None:
+        writer = None if resume is None else resume.open_writer(out)
+        resumed_writer = writer is not None
+        if out is not None and writer is None:
             from jisph.io import RunWriter
 
             writer = RunWriter(
@@ -231,10 +249,23 @@ class Simulation:
         status = "error"
         t0 = _time.perf_counter()
         steps_done = 0
+        ckpt = None
         try:
-            if writer is not None:
+            if writer is not None and not resumed_writer:
                 writer.snapshot(float(state.t), int(state.step), state.particles)
                 next_snap = snapshot_every if snapshot_every is not None else np.inf
+            if resume is not None:
+                cg_failures, reallocations = resume.cg_failures, resume.reallocations
+                next_snap = (resume.next_snapshot if resumed_writer
+                             else float(state.t) + (snapshot_every or np.inf))
+            if checkpoint is not None:
+                from jisph.checkpoint import Checkpointer
+
+                ckpt = Checkpointer(checkpoint, checkpoint_every, sim=self, t_end=t_end,
+                                    chunk_steps=chunk_steps, snapshot_every=snapshot_every,
+                                    params=params, writer=writer)
+                ckpt.mark(state, nbrs, next_snapshot=next_snap, cg_failures=cg_failures,
+                          reallocations=reallocations, force=True)
             while float(state.t) < t_end * (1 - 1e-12):
                 chunk = self.chunk_fn(t_end, chunk_steps)
                 new_state, new_nbrs, infos, pvals = chunk(state, nbrs, params)
@@ -289,10 +320,16 @@ class Simulation:
                     bar.set_postfix_str(
                         f"{steps_done / el:.1f} steps/s, CG {np.mean(infos.cg_iters[active]):.0f} it"
                     )
+                if ckpt is not None:
+                    ckpt.mark(state, nbrs, next_snapshot=next_snap, cg_failures=cg_failures,
+                              reallocations=reallocations)
             if writer is not None:
                 last = writer.f["snapshots/step"]
                 if last.shape[0] == 0 or int(last[-1]) != int(state.step):
                     writer.snapshot(float(state.t), int(state.step), state.particles)
+            if ckpt is not None:
+                ckpt.mark(state, nbrs, next_snapshot=next_snap, cg_failures=cg_failures,
+                          reallocations=reallocations)
             status = "complete"
         finally:
             if bar is not None:
@@ -301,6 +338,8 @@ class Simulation:
                 writer.set_attr("cg_failures", cg_failures)
                 writer.set_attr("neighbour_reallocations", reallocations)
                 writer.close(status)
+            if ckpt is not None:
+                ckpt.finish(status)
         self.nbrs = nbrs
         wall = _time.perf_counter() - t0
         info = {k: np.concatenate([r[k] for r in info_rows]) if info_rows else np.zeros(0)

@@ -1,22 +1,36 @@
-"""HDF5 run files (h5py). Layout (format ``jisph-run/1``)::
+"""Run files (HDF5, h5py), their XDMF sidecar for ParaView, and JSON run configurations.
 
-    /                     attrs: format, jisph_version, created, status, config (JSON), scene, model
+HDF5 layout (format ``jisph-run/1``)::
+
+    /                     attrs: format, jisph_version, created, run_id, status, config (JSON),
+                          scene, model, dtype
     /probes/time          (T,) simulated time after each step [s]
     /probes/<name>        (T,) probe pressure [Pa]
-    /diagnostics/<field>  (T,) per-step StepInfo fields (dt, cg_iters, cg_residual, ...)
+    /diagnostics/<field>  (T,) per-step StepInfo fields (dt [s], cg_iters, cg_residual, ...)
     /snapshots/time       (S,) [s];  /snapshots/step (S,)
-    /snapshots/r          (S, N, 2) positions [m];  u (S, N, 2) [m/s];  p, rho (S, N)
-    /snapshots/surface    (S, N) bool
-    /particles/kind, /particles/m, /particles/d0   static per-particle data
+    /snapshots/r          (S, N, 2) positions [m];  u (S, N, 2) [m/s];  p (S, N) [Pa];
+    /snapshots/rho        (S, N) [kg/m³];  /snapshots/surface (S, N) uint8 (1: free surface)
+    /particles/kind, /particles/m [kg/m], /particles/d0 [m]   static per-particle data
 
-Every dataset is resizable and the file is flushed after each chunk, so a run that stops
-early (error, kill) leaves everything written before readable.
+``run.xdmf`` beside ``run.h5`` (XDMF 3) describes the snapshots as a temporal collection of
+Polyvertex grids, so ParaView opens them as a time series (open the ``.xdmf``, pick the
+"Xdmf3 Reader"). It is rewritten after every snapshot and only ever lists rows already
+flushed to the HDF5 file.
+
+Crash safety: the file is written in HDF5 SWMR mode (``libver="latest"``), so it is consistent
+on disk at every moment, and flushed after every chunk. ``/probes/time`` and
+``/snapshots/time`` are extended last (after a flush) and act as commit markers: :func:`load`
+keeps only rows they cover. A killed run's file still carries the "open for writing" mark
+of SWMR: :func:`load` reads it anyway; :func:`recover` rewrites it as a normal closed file
+(needed before ParaView or other HDF5 tools open it, or use ``h5clear -s``).
 """
 
 from __future__ import annotations
 
 import datetime as _dt
 import json
+import os
+import uuid
 from pathlib import Path
 
 import h5py
@@ -24,29 +38,66 @@ import numpy as np
 
 FORMAT = "jisph-run/1"
 _SNAP_FIELDS = ("r", "u", "p", "rho", "surface")
+_GROUPS = ("probes", "diagnostics", "snapshots", "particles")
 
 
 def _json(obj) -> str:
     return json.dumps(obj, default=lambda o: o.tolist() if hasattr(o, "tolist") else repr(o))
 
 
-class RunWriter:
-    """Incremental writer of one run file."""
+def _attr(v):
+    return v if isinstance(v, str | int | float | np.integer | np.floating) else _json(v)
 
-    def __init__(self, path, *, attrs: dict, probe_names, info_fields, particles):
+
+def _open_read(path: Path) -> h5py.File:
+    """Open an HDF5 file for reading, also one left "open for writing" by a killed SWMR writer."""
+    try:
+        return h5py.File(path, "r")
+    except OSError as exc:
+        try:
+            return h5py.File(path, "r", swmr=True)
+        except OSError:
+            pass
+        raise ValueError(f"{path} is not a readable HDF5 file ({exc})") from exc
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+class RunWriter:
+    """Incremental, crash-safe writer of one run file (see the module docstring for the layout).
+
+    path: the ``.h5`` file (its directory is created); attrs: root attributes (non-scalars are
+    stored as JSON); probe_names: probe datasets under /probes; info_fields: datasets under
+    /diagnostics; particles: a :class:`~jisph.state.Particles` for the static /particles data.
+    xdmf: also write the ParaView sidecar ``<path>.xdmf``.
+    Raises OSError naming the path when it cannot be written.
+    """
+
+    def __init__(self, path, *, attrs: dict, probe_names, info_fields, particles,
+                 xdmf: bool = True):
         path = Path(path)
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            self.f = h5py.File(path, "w")
+            f = h5py.File(path, "w", libver="latest")
         except OSError as exc:
-            raise OSError(f"cannot write the run file {path}: {exc}") from exc
+            raise OSError(
+                f"cannot write the run file {path}: {exc} (the output directory must be a "
+                "writable directory)"
+            ) from exc
+        self.f = f
         self.path = path
-        f = self.f
+        self.xdmf_path = path.with_suffix(".xdmf") if xdmf else None
+        self.run_id = uuid.uuid4().hex
         f.attrs["format"] = FORMAT
         f.attrs["created"] = _dt.datetime.now(_dt.UTC).isoformat()
+        f.attrs["run_id"] = self.run_id
         f.attrs["status"] = "running"
         for k, v in attrs.items():
-            f.attrs[k] = v if isinstance(v, str | int | float) else _json(v)
+            f.attrs[k] = _attr(v)
         self.probe_names = list(probe_names)
         g = f.create_group("probes")
         g.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(4096,))
@@ -60,15 +111,69 @@ class RunWriter:
             pg.create_dataset(k, data=np.asarray(getattr(particles, k)))
         n = int(particles.r.shape[0])
         s = f.create_group("snapshots")
-        s.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8")
-        s.create_dataset("step", shape=(0,), maxshape=(None,), dtype="i8")
+        s.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(1024,))
+        s.create_dataset("step", shape=(0,), maxshape=(None,), dtype="i8", chunks=(1024,))
         for k, shape, dt in (
             ("r", (n, 2), "f8"), ("u", (n, 2), "f8"), ("p", (n,), "f8"), ("rho", (n,), "f8"),
-            ("surface", (n,), "bool"),
+            ("surface", (n,), "u1"),
         ):
             s.create_dataset(k, shape=(0, *shape), maxshape=(None, *shape), dtype=dt,
                              chunks=(1, *shape))
-        f.flush()
+        self._start_swmr()
+        self.write_xdmf()
+
+    def _start_swmr(self) -> None:
+        self.f.swmr_mode = True
+        self._attrs: dict = {}
+        self.f.flush()
+
+    @classmethod
+    def resume(cls, path, *, run_id: str, n_steps: int, n_snapshots: int,
+               xdmf: bool = True) -> RunWriter:
+        """Reopen the run file of a checkpointed run to continue it.
+
+        Rows after the checkpoint (``n_steps`` per-step rows, ``n_snapshots`` snapshots) are
+        dropped. The file must carry ``run_id`` (it belongs to the checkpointed run).
+        A file left open for writing by a killed run is first :func:`recover`-ed.
+        """
+        path = Path(path)
+        if not path.exists():
+            raise FileNotFoundError(f"the run file {path} of the checkpointed run is missing")
+        with _open_read(path) as f:
+            fmt = f.attrs.get("format")
+            got = f.attrs.get("run_id")
+        if fmt != FORMAT:
+            raise ValueError(
+                f"{path} is not a jisph run file (format {fmt!r}, expected {FORMAT!r})"
+            )
+        if got != run_id:
+            raise ValueError(
+                f"{path} belongs to another run (run_id {got!r}, the checkpoint expects "
+                f"{run_id!r}); pass out= to start a new run file"
+            )
+        try:
+            f = h5py.File(path, "r+", libver="latest")
+        except OSError:
+            recover(path)
+            f = h5py.File(path, "r+", libver="latest")
+        self = cls.__new__(cls)
+        self.f, self.path, self.run_id = f, path, run_id
+        self.xdmf_path = path.with_suffix(".xdmf") if xdmf else None
+        self.probe_names = [k for k in f["probes"] if k != "time"]
+        for group, n in (("probes", n_steps), ("diagnostics", n_steps),
+                         ("snapshots", n_snapshots)):
+            for ds in f[group].values():
+                if ds.shape[0] < n:
+                    f.close()
+                    raise ValueError(
+                        f"{path}:/{group}/{ds.name.rsplit('/', 1)[-1]} has {ds.shape[0]} rows, "
+                        f"fewer than the {n} the checkpoint recorded"
+                    )
+                ds.resize(n, axis=0)
+        f.attrs["status"] = "running"
+        self._start_swmr()
+        self.write_xdmf()
+        return self
 
     @staticmethod
     def _extend(ds, values):
@@ -77,52 +182,295 @@ class RunWriter:
         ds.resize(k + values.shape[0], axis=0)
         ds[k:] = values
 
+    @property
+    def n_steps(self) -> int:
+        """Committed per-step rows (length of /probes/time)."""
+        return int(self.f["probes/time"].shape[0])
+
+    @property
+    def n_snapshots(self) -> int:
+        """Committed snapshots (length of /snapshots/time)."""
+        return int(self.f["snapshots/time"].shape[0])
+
     def append_steps(self, time, probes: np.ndarray, info: dict) -> None:
-        """Per-step records: time (T,), probes (T, P), info field → (T,)."""
-        self._extend(self.f["probes/time"], time)
+        """Per-step records: time (T,) [s], probes (T, P) [Pa], info field → (T,)."""
         for i, name in enumerate(self.probe_names):
             self._extend(self.f[f"probes/{name}"], probes[:, i])
         for k, v in info.items():
             self._extend(self.f[f"diagnostics/{k}"], np.asarray(v, dtype=np.float64))
         self.f.flush()
+        self._extend(self.f["probes/time"], time)  # commit marker, after the data
+        self.f.flush()
 
     def snapshot(self, t: float, step: int, particles) -> None:
+        """Append the particle fields at time t [s] (after ``step`` steps); refresh the XDMF."""
         s = self.f["snapshots"]
-        self._extend(s["time"], [t])
         self._extend(s["step"], [step])
         for k in _SNAP_FIELDS:
-            self._extend(s[k], np.asarray(getattr(particles, k))[None])
+            v = np.asarray(getattr(particles, k))
+            if k == "surface":
+                v = v.astype(np.uint8)
+            self._extend(s[k], v[None])
         self.f.flush()
+        self._extend(s["time"], [t])  # commit marker, after the data
+        self.f.flush()
+        self.write_xdmf()
+
+    def write_xdmf(self) -> Path | None:
+        """Rewrite the XDMF sidecar for the snapshots committed so far."""
+        if self.xdmf_path is None:
+            return None
+        s = self.f["snapshots"]
+        times = s["time"][()]
+        text = xdmf_text(
+            self.path.name, times, n=int(s["p"].shape[1]),
+            shapes={k: s[k].shape for k in _SNAP_FIELDS},
+        )
+        _atomic_write_text(self.xdmf_path, text)
+        return self.xdmf_path
 
     def set_attr(self, key: str, value) -> None:
-        self.f.attrs[key] = value if isinstance(value, str | int | float) else _json(value)
-        self.f.flush()
+        """Set a root attribute (written when the file is closed)."""
+        self._attrs[key] = _attr(value)
 
     def close(self, status: str = "complete") -> None:
-        if self.f.id.valid:
-            self.f.attrs["status"] = status
-            self.f.close()
+        """Close the file, recording ``status`` and the pending attributes."""
+        if not self.f.id.valid:
+            return
+        self.f.close()
+        with h5py.File(self.path, "r+", libver="latest") as f:
+            for k, v in self._attrs.items():
+                f.attrs[k] = v
+            f.attrs["status"] = status
+
+
+_XDMF_TYPES = {"f": "Float", "i": "Int", "u": "UInt"}
+
+
+def _dtype_attrs(dtype) -> str:
+    dt = np.dtype(dtype)
+    nt = _XDMF_TYPES[dt.kind]
+    if dt.kind == "u" and dt.itemsize == 1:
+        nt = "UChar"
+    return f'NumberType="{nt}" Precision="{dt.itemsize}"'
+
+
+_SNAP_DTYPES = {"r": "f8", "u": "f8", "p": "f8", "rho": "f8", "surface": "u1"}
+
+
+def xdmf_text(h5_name: str, times, *, n: int, shapes: dict | None = None,
+              kind_dtype="i4") -> str:
+    """XDMF 3 text for the snapshots of run file ``h5_name`` (a path relative to the XDMF file).
+
+    times: snapshot times [s] (S,); n: particle count. One Polyvertex grid per snapshot,
+    geometry /snapshots/r (XY), attributes p [Pa], rho [kg/m³], u [m/s], surface, kind.
+    """
+    times = np.asarray(times, dtype=np.float64)
+    s_count = len(times)
+    shapes = shapes or {}
+
+    def slab(field: str, k: int, comps: int) -> str:
+        full = shapes.get(field, (s_count, n, comps) if comps > 1 else (s_count, n))
+        full = (s_count, *full[1:])
+        dims = " ".join(str(d) for d in full)
+        sel_dims = f"{n} {comps}" if comps > 1 else f"{n}"
+        if comps > 1:
+            start, stride, count = f"{k} 0 0", "1 1 1", f"1 {n} {comps}"
+        else:
+            start, stride, count = f"{k} 0", "1 1", f"1 {n}"
+        rank = len(full)
+        return (
+            f'<DataItem ItemType="HyperSlab" Dimensions="{sel_dims}" Type="HyperSlab">\n'
+            f'          <DataItem Dimensions="3 {rank}" Format="XML">'
+            f"{start} {stride} {count}</DataItem>\n"
+            f'          <DataItem Dimensions="{dims}" {_dtype_attrs(_SNAP_DTYPES[field])} '
+            f'Format="HDF">{h5_name}:/snapshots/{field}</DataItem>\n'
+            "        </DataItem>"
+        )
+
+    grids = []
+    for k, t in enumerate(times):
+        attrs = []
+        for name, comps, atype in (("p", 1, "Scalar"), ("rho", 1, "Scalar"),
+                                   ("u", 2, "Vector"), ("surface", 1, "Scalar")):
+            attrs.append(
+                f'      <Attribute Name="{name}" AttributeType="{atype}" Center="Node">\n'
+                f"        {slab(name, k, comps)}\n      </Attribute>"
+            )
+        attrs.append(
+            '      <Attribute Name="kind" AttributeType="Scalar" Center="Node">\n'
+            f'        <DataItem Dimensions="{n}" {_dtype_attrs(kind_dtype)} Format="HDF">'
+            f"{h5_name}:/particles/kind</DataItem>\n      </Attribute>"
+        )
+        grids.append(
+            f'    <Grid Name="snapshot_{k:05d}" GridType="Uniform">\n'
+            f'      <Time Value="{float(t)!r}"/>\n'
+            f'      <Topology TopologyType="Polyvertex" NumberOfElements="{n}" '
+            'NodesPerElement="1"/>\n'
+            f'      <Geometry GeometryType="XY">\n        {slab("r", k, 2)}\n      </Geometry>\n'
+            + "\n".join(attrs) + "\n    </Grid>"
+        )
+    return (
+        '<?xml version="1.0" ?>\n'
+        '<Xdmf xmlns:xi="http://www.w3.org/2001/XInclude" Version="3.0">\n'
+        "  <Domain>\n"
+        '  <Grid Name="particles" GridType="Collection" CollectionType="Temporal">\n'
+        + "\n".join(grids)
+        + ("\n" if grids else "")
+        + "  </Grid>\n  </Domain>\n</Xdmf>\n"
+    )
+
+
+def write_xdmf(run_path, xdmf_path=None) -> Path:
+    """(Re)write the XDMF sidecar of an existing run file; returns its path.
+
+    xdmf_path defaults to the run file with suffix ``.xdmf``. Only committed snapshots are listed.
+    """
+    run_path = Path(run_path)
+    run = load(run_path)
+    xdmf_path = Path(xdmf_path) if xdmf_path is not None else run_path.with_suffix(".xdmf")
+    snaps = run["snapshots"]
+    n = int(run["particles"]["kind"].shape[0])
+    shapes = {k: snaps[k].shape for k in _SNAP_FIELDS}
+    rel = os.path.relpath(run_path.resolve(), xdmf_path.resolve().parent)
+    text = xdmf_text(rel, snaps["time"], n=n, shapes=shapes,
+                     kind_dtype=run["particles"]["kind"].dtype)
+    _atomic_write_text(xdmf_path, text)
+    return xdmf_path
+
+
+def recover(path) -> Path:
+    """Rewrite a run file left open by a killed writer as a normally closed file, in place.
+
+    Keeps every dataset and attribute (the committed rows and any uncommitted tail; :func:`load`
+    ignores the tail). Other HDF5 tools (ParaView, h5dump) can open the file afterwards.
+    """
+    path = Path(path)
+    tmp = path.with_name(path.name + ".recover.tmp")
+    with _open_read(path) as src, h5py.File(tmp, "w", libver="latest") as dst:
+        for k, v in src.attrs.items():
+            dst.attrs[k] = v
+        for k in src:
+            src.copy(src[k], dst, name=k)
+    os.replace(tmp, path)
+    return path
+
+
+def _read_run(f: h5py.File, path: Path) -> dict:
+    fmt = f.attrs.get("format")
+    if isinstance(fmt, bytes):
+        fmt = fmt.decode()
+    if fmt != FORMAT:
+        raise ValueError(
+            f"{path} is not a jisph run file: root attribute 'format' is {fmt!r}, "
+            f"expected {FORMAT!r}"
+        )
+    out: dict = {"attrs": {k: f.attrs[k] for k in f.attrs}}
+    for key in _GROUPS:
+        if key not in f or not isinstance(f[key], h5py.Group):
+            raise ValueError(f"{path} lacks the group /{key} of a jisph run file")
+        out[key] = {k: f[key][k][()] for k in f[key]}
+    for key, need in (("probes", ("time",)), ("snapshots", ("time", "step", *_SNAP_FIELDS)),
+                      ("particles", ("kind", "m", "d0"))):
+        missing = [k for k in need if k not in out[key]]
+        if missing:
+            raise ValueError(
+                f"{path} lacks /{key}/{missing[0]} (expected {', '.join(need)} in /{key})"
+            )
+    return out
 
 
 def load(path) -> dict:
     """Read a run file into a dict of NumPy arrays and attributes.
 
-    Raises ValueError for a file that is not a jisph run file (or is corrupt).
+    Returns ``{"attrs", "config", "probes", "diagnostics", "snapshots", "particles"}``
+    (units as in the module docstring; /snapshots/surface comes back as bool). Only committed
+    rows are returned, so a file from a killed or failed run reads back as far as it got
+    (``attrs["status"]`` is then ``"running"`` or ``"error"``).
+
+    Raises FileNotFoundError for a missing file and ValueError, naming the file and the key,
+    for a file that is not HDF5, not a jisph run file, or lacks part of the layout.
     """
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no such run file: {path}")
-    try:
-        f = h5py.File(path, "r")
-    except OSError as exc:
-        raise ValueError(f"{path} is not a readable HDF5 file: {exc}") from exc
+    if path.is_dir():
+        raise ValueError(f"{path} is a directory, expected a jisph run file (.h5)")
+    f = _open_read(path)
     with f:
-        if f.attrs.get("format") != FORMAT:
-            raise ValueError(f"{path} is not a jisph run file (format {f.attrs.get('format')!r})")
-        out: dict = {"attrs": {k: f.attrs[k] for k in f.attrs}}
-        for key in ("probes", "diagnostics", "snapshots", "particles"):
-            out[key] = {k: f[key][k][()] for k in f[key]}
-        cfg = out["attrs"].get("config")
-        if isinstance(cfg, str):
+        try:
+            out = _read_run(f, path)
+        except ValueError as exc:
+            if str(path) in str(exc):
+                raise
+            raise ValueError(f"{path} is a damaged HDF5/jisph run file: {exc}") from exc
+        except (OSError, KeyError, RuntimeError, TypeError) as exc:
+            raise ValueError(f"{path} is a damaged HDF5/jisph run file: {exc}") from exc
+    # keep only committed rows (the time datasets are extended last)
+    n_t = len(out["probes"]["time"])
+    for key in ("probes", "diagnostics"):
+        out[key] = {k: v[:n_t] for k, v in out[key].items()}
+    n_s = len(out["snapshots"]["time"])
+    out["snapshots"] = {k: v[:n_s] for k, v in out["snapshots"].items()}
+    out["snapshots"]["surface"] = out["snapshots"]["surface"].astype(bool)
+    cfg = out["attrs"].get("config")
+    if isinstance(cfg, str):
+        try:
             out["config"] = json.loads(cfg)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{path}: root attribute 'config' is not valid JSON: {exc}") from exc
     return out
+
+
+# --------------------------------------------------------------------------- run configs
+
+#: Keys of a JSON run configuration and their types (``jisph run --config FILE``).
+CONFIG_KEYS: dict[str, tuple[type, ...]] = {
+    "scene": (str,),
+    "model": (str, dict),
+    "dx": (float, int),
+    "t_end": (float, int),
+    "dtype": (str,),
+    "out": (str,),
+    "case": (str,),
+    "width": (float, int),
+    "depth": (float, int),
+    "snapshot_every": (float, int),
+    "checkpoint_every": (float, int),
+    "quiet": (bool,),
+}
+
+
+def load_config(path) -> dict:
+    """Read a JSON run configuration, e.g.
+    ``{"scene": "hydrostatic", "model": "MODEL3", "dx": 0.01, "t_end": 1.0}``.
+
+    Lengths in m, times in s. ``model`` is a preset name or ``{"name": "MODEL3", <Model
+    field>: value, ...}``. Raises FileNotFoundError for a missing file and ValueError naming
+    the file and key for invalid JSON, an unknown key (listing the allowed ones) or a value of
+    the wrong type.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no such run configuration file: {path}")
+    try:
+        cfg = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path} is not valid JSON: {exc}") from exc
+    if not isinstance(cfg, dict):
+        raise ValueError(f"{path}: expected a JSON object {{key: value}}, got {type(cfg).__name__}")
+    unknown = sorted(set(cfg) - set(CONFIG_KEYS))
+    if unknown:
+        raise ValueError(
+            f"{path}: unknown configuration key(s) {', '.join(map(repr, unknown))}; "
+            f"allowed keys: {', '.join(CONFIG_KEYS)}"
+        )
+    for k, v in cfg.items():
+        types = CONFIG_KEYS[k]
+        if v is None:
+            continue
+        if not isinstance(v, types) or (isinstance(v, bool) and bool not in types):
+            names = " or ".join("number" if t in (float, int) else t.__name__ for t in types)
+            names = names.replace("number or number", "number").replace("dict", "object")
+            raise ValueError(f"{path}: key {k!r} = {v!r} should be a {names}")
+    return cfg

@@ -232,6 +232,11 @@ def make_step(
             if has_dummies
             else jnp.zeros_like(pn.p)
         )
+        if has_walls:
+            # dry boundary is Dirichlet at the fluid's continued pressure (lagged to p^n)
+            dry = boundary & ~unknown[wall_of_j]
+            p_cont = ppe.dry_wall_pressure(pn.p, r_star, pr.w, pr.j, fluid, dry, g, rho0)
+            offset = jnp.where(dry, p_cont, offset)
         p_new, info = ppe.solve(
             system, source, offset, pn.p, tol=tol, maxiter=physics.cg_maxiter
         )
@@ -244,7 +249,10 @@ def make_step(
         vol = pn.m / rho_g
         mmat = ops.correction_matrix(pr, vol)
         lmat, det = renormalise(mmat)
-        grad_p = pressure_gradient(pr, p_new, rho_g, pn.m, lmat)
+        p_grad = p_new
+        if has_walls:
+            p_grad = ppe.dry_wall_pressure(p_new, r_star, pr.w, pr.j, fluid, dry, g, rho0)
+        grad_p = pressure_gradient(pr, p_grad, rho_g, pn.m, lmat)
         u_new = jnp.where(fluid[:, None], u_star - dt * grad_p, u_star)
         r_new = jnp.where(fluid[:, None], pn.r + dt * u_new, pn.r)
 

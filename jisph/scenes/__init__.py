@@ -4,12 +4,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from jisph.scenes import hydrostatic, oscillating_gravity
+from jisph.scenes import hydrostatic, oscillating_gravity, square_patch
 from jisph.scenes.builder import Scene, SceneBuilder, constant_gravity, lattice
 
 SCENES: dict[str, Callable[..., Scene]] = {
     "hydrostatic": hydrostatic.build,
     "oscillating-gravity": oscillating_gravity.build,
+    "square-patch": square_patch.build,
 }
 
 

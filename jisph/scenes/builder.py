@@ -49,7 +49,6 @@ class _Block:
     r: np.ndarray
     kind: int
     u: np.ndarray
-    normal: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -62,7 +61,6 @@ class Scene:
     p: np.ndarray
     kind: np.ndarray
     wall_of: np.ndarray
-    normal: np.ndarray  # (N, 2) wall normal into the fluid for boundary particles, else 0
     physics: Physics
     probes: tuple[Probe, ...]
     lower: tuple[float, float]
@@ -147,33 +145,37 @@ class SceneBuilder:
         )
         return self
 
-    def add_tank(self, *, width: float, height: float, x0: float = 0.0, y0: float = 0.0):
-        """An open-top rectangular tank: wall particles on x = x0, x = x0+width (up to
-        y0+height) and y = y0, with ceil(2h/dx) − 1 dummy layers outside."""
+    def add_tank(
+        self, *, width: float, height: float, x0: float = 0.0, y0: float = 0.0, closed=False
+    ):
+        """A rectangular tank [m]: wall particles on x = x0, x = x0+width (up to y0+height) and
+        y = y0, with ceil(2h/dx) − 1 dummy layers outside; ``closed`` adds a lid at y0+height
+        (a closed box has no free surface unless the fluid leaves room)."""
         if not width > 0 or not height > 0:
             raise ValueError(f"tank width = {width} and height = {height} must be > 0 (metres)")
         dx, n_l = self.dx, self.layers
         x1, y1 = x0 + width, y0 + height
-        pts = lattice((x0 - (n_l - 1) * dx, y0 - (n_l - 1) * dx), (x1 + (n_l - 1) * dx, y1), dx)
+        top = y1 + (n_l - 1) * dx if closed else y1
+        pts = lattice((x0 - (n_l - 1) * dx, y0 - (n_l - 1) * dx), (x1 + (n_l - 1) * dx, top), dx)
         eps = 1e-6 * dx
         inside = (pts[:, 0] > x0 + eps) & (pts[:, 0] < x1 - eps) & (pts[:, 1] > y0 + eps)
+        if closed:
+            inside &= pts[:, 1] < y1 - eps
         pts = pts[~inside]
         on_wall = (
             (np.abs(pts[:, 0] - x0) < eps) | (np.abs(pts[:, 0] - x1) < eps)
         ) & (pts[:, 1] > y0 - eps)
         on_wall |= (np.abs(pts[:, 1] - y0) < eps) & (pts[:, 0] > x0 - eps) & (pts[:, 0] < x1 + eps)
+        if closed:
+            on_wall |= (np.abs(pts[:, 1] - y1) < eps) & (pts[:, 0] > x0 - eps) & (pts[:, 0] < x1 + eps)
+            on_wall &= pts[:, 1] < y1 + eps
         wall = pts[on_wall]
-        # inward normals: +y on the bottom, ±x on the sides, the diagonal at the two corners
-        nrm = np.zeros_like(wall)
-        nrm[np.abs(wall[:, 1] - y0) < eps, 1] = 1.0
-        nrm[np.abs(wall[:, 0] - x0) < eps, 0] = 1.0
-        nrm[np.abs(wall[:, 0] - x1) < eps, 0] = -1.0
-        nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
-        self._blocks.append(_Block(r=wall, kind=Kind.WALL, u=np.zeros_like(wall), normal=nrm))
+        self._blocks.append(_Block(r=wall, kind=Kind.WALL, u=np.zeros_like(wall)))
         dum = pts[~on_wall]
         self._blocks.append(_Block(r=dum, kind=Kind.DUMMY, u=np.zeros_like(dum)))
-        self._tank = (x0, y0, x1, y1)
-        self.config["tank"] = {"x0": x0, "y0": y0, "width": width, "height": height}
+        self._tank = (x0, y0, x1, y1, closed)
+        self.config["tank"] = {"x0": x0, "y0": y0, "width": width, "height": height,
+                               "closed": closed}
         return self
 
     def set_gravity(self, gravity: Callable | float | None) -> SceneBuilder:
@@ -234,9 +236,11 @@ class SceneBuilder:
         fluid = kind == Kind.FLUID
         dx = self.dx
         if self._tank is not None:
-            x0, y0, x1, y1 = self._tank
+            x0, y0, x1, y1, closed = self._tank
             rf = r[fluid]
             out = (rf[:, 0] <= x0) | (rf[:, 0] >= x1) | (rf[:, 1] <= y0)
+            if closed:
+                out |= rf[:, 1] >= y1
             if np.any(out):
                 i = int(np.flatnonzero(out)[0])
                 raise ValueError(
@@ -255,10 +259,6 @@ class SceneBuilder:
         walls = np.flatnonzero(kind == Kind.WALL)
         if len(dummies):
             wall_of[dummies] = walls[_nearest(r[dummies], r[walls])]
-        normal = np.concatenate(
-            [b.normal if b.normal is not None else np.zeros_like(b.r) for b in self._blocks]
-        )
-        normal[dummies] = normal[wall_of[dummies]]
         p = np.zeros(len(r))
         if self._pressure is not None:
             p[fluid] = np.asarray(self._pressure(r[fluid]), float)
@@ -282,8 +282,7 @@ class SceneBuilder:
             dt_max=self._dt_max,
         )
         return Scene(
-            name=self.name, r=r, u=u, p=p, kind=kind, wall_of=wall_of, normal=normal,
-            physics=physics,
+            name=self.name, r=r, u=u, p=p, kind=kind, wall_of=wall_of, physics=physics,
             probes=tuple(probes), lower=tuple(lo), upper=tuple(hi), h_over_dx=self.h_over_dx,
             config=dict(self.config),
         )

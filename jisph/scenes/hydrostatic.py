@@ -28,7 +28,9 @@ def build(
 
     Probes: ``bottom`` (the wall particle at the bottom centre), ``bottom_interp`` and
     ``mid`` (kernel-interpolated at the bottom centre and at mid-depth).
-    dt_max defaults to 0.1·dx/sqrt(g·depth).
+    dt_max defaults to 0.05·dx/sqrt(g·depth) (0.25 ms at dx = 5 mm): with the hl Laplacian a
+    larger step lets a period-2 pressure oscillation grow (measured: ±5 % at 0.5 ms, none at
+    0.25 ms, at dx = 5 and 10 mm).
     """
     dx = depth / 20 if dx is None else dx
     if not dx > 0:
@@ -42,7 +44,7 @@ def build(
     b.add_fluid((dx, dx), (width - dx, depth + 1e-9 * dx), jitter=jitter, seed=seed)
     b.set_gravity(constant_gravity(g))
     b.set_viscosity(nu)
-    b.set_time_step(dt_max=dt_max if dt_max is not None else 0.1 * dx / math.sqrt(g * depth))
+    b.set_time_step(dt_max=dt_max if dt_max is not None else 0.05 * dx / math.sqrt(g * depth))
     b.pad_domain(top=2 * dx)
     xc = 0.5 * width
     b.probe_particle("bottom", (xc, 0.0), kind=Kind.WALL)

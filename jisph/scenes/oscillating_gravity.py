@@ -60,7 +60,7 @@ def build(
 ) -> Scene:
     """The oscillating-gravity tank for ``case`` (CASE1–4); jitter ε applies to irregular cases.
 
-    dt: fixed step [s], default T/40 = 1 ms. Probes: ``wall`` (the bottom-centre wall
+    dt: fixed step [s], default T/160 = 0.25 ms (see hydrostatic.build on the step size). Probes: ``wall`` (the bottom-centre wall
     particle, theory at y = 0) and ``interp`` (kernel-interpolated at the bottom centre).
     """
     key = str(case).upper()
@@ -83,7 +83,7 @@ def build(
     gravity.description = f"oscillating ({mode}), T = {T_PERIOD} s, delta = {DELTA}, psi = {PSI}"
     b.set_gravity(gravity)
     b.set_viscosity(nu)
-    b.set_time_step(dt=dt if dt is not None else T_PERIOD / 40)
+    b.set_time_step(dt=dt if dt is not None else T_PERIOD / 160)
     b.pad_domain(top=4 * dx)
     xc = 0.5 * width
     b.probe_particle("wall", (xc, 0.0), kind=Kind.WALL)

@@ -1,0 +1,302 @@
+"""Rotating square patch (SPEC §9.2, §11): all four models against the reference p_c(t).
+
+For every model and resolution L/dx the patch runs to tω = 2 (accuracy window) and on to
+tω = 4 (stability). Outputs in ``--out`` (default experiments/out/square_patch):
+
+- ``square_patch.csv``: model, l_over_dx, max_abs_err_pa, rel_err (max |p_c − p_ref| over
+  tω ≤ 2, and that over |p_c(0)| = 0.147343 ρω²L²; NaN where the run died before tω = 2);
+- ``square_patch_details.csv``: particle count, steps, runtime, how far the run got, first-step
+  p_c, RMSE, tip radius vs the reference, minimum pair distance, CG iterations, DS activity;
+- ``square_patch_pc.png``: p_c(t) against the reference, one panel per resolution;
+- ``square_patch_snapshots_L<n>.png``: particles coloured by pressure at tω = 0, 1, 2 and at
+  the end of the run (tω = 4);
+- ``runs/<model>_L<n>_seg<k>.h5``: the run files, one per time segment.
+
+Usage::
+
+    python experiments/square_patch.py --quick     # L/dx = 20, tω = 0.5, MODEL1 + MODEL4: ~1 min
+    python experiments/square_patch.py             # L/dx = 50 and 100, tω = 4, all models
+
+Expected runtime of the full mode on a 2-core CPU in float64: L/dx = 50 (2 601 particles,
+~1 400 steps to tω = 4) about 2 min per model; L/dx = 100 (10 201 particles, ~2 800 steps,
+~2× the CG iterations) about 30 min per model, so roughly 2–2.5 h for all eight runs.
+``--resolutions 50`` alone takes ~8 min.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import sys
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+#: tω at which the runs are cut into segments (snapshots and tip-radius checks land there)
+CHECKPOINTS = (0.5, 1.0, 1.5, 2.0, 3.0, 4.0)
+SNAPSHOT_T_OMEGA = (0.0, 1.0, 2.0)
+
+
+def _parse_override(items: list[str]) -> dict:
+    out: dict = {}
+    for item in items:
+        if "=" not in item:
+            raise ValueError(f"--override {item!r} must look like KEY=VALUE")
+        key, value = item.split("=", 1)
+        low = value.lower()
+        if low in ("true", "false"):
+            out[key] = low == "true"
+            continue
+        try:
+            out[key] = float(value)
+        except ValueError:
+            out[key] = value
+    return out
+
+
+def min_pair_distance(r: np.ndarray, chunk: int = 256) -> float:
+    """Smallest distance [m] between two distinct particles (brute force in chunks)."""
+    best = math.inf
+    n = len(r)
+    for s in range(0, n, chunk):
+        d2 = np.sum((r[s : s + chunk, None, :] - r[None, :, :]) ** 2, axis=-1)
+        rows = np.arange(s, min(s + chunk, n))
+        d2[rows - s, rows] = np.inf
+        best = min(best, float(np.sqrt(d2.min())))
+    return best
+
+
+def run_one(model, l_over_dx: int, t_omega_end: float, t_omega_acc: float, out: Path, *,
+            dtype: str, omega: float = 1.0, side: float = 1.0) -> dict:
+    """Run one model at one resolution in segments; returns histories, snapshots and metrics."""
+    from jisph import Simulation, SimulationError
+    from jisph.io import load
+    from jisph.scenes import square_patch as sp
+
+    scene = sp.build(model=model, l_over_dx=l_over_dx, side=side, omega=omega,
+                     t_omega_max=max(t_omega_end, 2.0))
+    sim = Simulation(scene, model, dtype=dtype)
+    rho0 = scene.physics.rho0
+    scale = rho0 * omega**2 * side**2
+    stops = sorted({c for c in CHECKPOINTS if c < t_omega_end - 1e-12} | {t_omega_end})
+    state = sim.initial_state()
+    times = [np.zeros(1)]
+    pcs = [np.asarray([sp.P_CENTER_0 * scale if scene.config["initial_pressure"] == "series"
+                       else 0.0])]
+    infos: dict[str, list[np.ndarray]] = {}
+    snaps = {0.0: (np.asarray(scene.r), np.asarray(scene.p))}
+    radius = {0.0: float(np.max(np.linalg.norm(scene.r, axis=1)))}
+    failure = None
+    reached = 0.0
+    steps = 0
+    t0 = time.perf_counter()
+    for k, tw in enumerate(stops):
+        path = out / "runs" / f"{model.name}_L{l_over_dx}_seg{k}.h5"
+        try:
+            res = sim.run(tw / omega, state=state, out=path, progress=False, chunk_steps=50)
+        except SimulationError as exc:
+            failure = str(exc)
+            run = load(path)
+            times.append(run["probes"]["time"])
+            pcs.append(run["probes"]["center"])
+            for f_, v in run["diagnostics"].items():
+                infos.setdefault(f_, []).append(v)
+            if len(run["probes"]["time"]):
+                reached = float(run["probes"]["time"][-1]) * omega
+            steps += len(run["probes"]["time"])
+            break
+        times.append(res.time)
+        pcs.append(res.probes["center"])
+        for f_, v in res.info.items():
+            infos.setdefault(f_, []).append(np.asarray(v, float))
+        steps += res.steps
+        state = res.state
+        reached = tw
+        r = np.asarray(state.particles.r)
+        radius[tw] = float(np.max(np.linalg.norm(r, axis=1)))
+        if any(abs(tw - s) < 1e-9 for s in SNAPSHOT_T_OMEGA) or k == len(stops) - 1:
+            snaps[tw] = (r, np.asarray(state.particles.p))
+    wall = time.perf_counter() - t0
+    t = np.concatenate(times)
+    pc = np.concatenate(pcs)
+    info = {k: np.concatenate(v) for k, v in infos.items()}
+    ref = scene.theory["center"](t)
+    acc = (t * omega <= t_omega_acc + 1e-9) & (t > 0)
+    if reached >= t_omega_acc - 1e-9 and np.all(np.isfinite(pc[acc])):
+        err = np.abs(pc[acc] - ref[acc])
+        max_err = float(np.max(err))
+        rmse = float(np.sqrt(np.mean(err**2)))
+    else:
+        max_err = rmse = math.nan
+    r_end = np.asarray(state.particles.r)
+    tips = {tw: (radius[tw], float(sp.reference_tip_radius(tw / omega, side=side, omega=omega)))
+            for tw in radius if 0 < tw <= 2.0 + 1e-9}
+    return {
+        "model": model.name, "l_over_dx": l_over_dx, "n": scene.n, "steps": steps,
+        "wall_s": wall, "reached_t_omega": reached, "failure": failure,
+        "t": t, "pc": pc, "ref": ref, "info": info, "snaps": snaps, "radius": radius,
+        "tips": tips, "max_abs_err_pa": max_err, "rel_err": max_err / abs(sp.P_CENTER_0 * scale),
+        "rmse_pa": rmse, "first_pc_pa": float(pc[1]) if len(pc) > 1 else math.nan,
+        "min_pair_over_dx": min_pair_distance(r_end) / scene.physics.dx,
+        "scale": scale, "side": side,
+    }
+
+
+def plot_pc(results: list[dict], path: Path, t_omega_acc: float) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from jisph.scenes import square_patch as sp
+
+    lods = sorted({r["l_over_dx"] for r in results})
+    fig, axes = plt.subplots(1, len(lods), figsize=(6 * len(lods), 4.2), squeeze=False)
+    ref = sp.reference()
+    for ax, lod in zip(axes[0], lods, strict=True):
+        ax.plot(ref["t_omega"], ref["p_c_nondim"], "k-", lw=2.5, alpha=0.5, label="reference")
+        for r in results:
+            if r["l_over_dx"] != lod:
+                continue
+            lab = f"{r['model']} (max err {100 * r['rel_err']:.1f} %)"
+            if r["failure"]:
+                lab = f"{r['model']} (failed at tω = {r['reached_t_omega']:.2f})"
+            ax.plot(r["t"], r["pc"] / r["scale"], lw=1.0, label=lab)
+        ax.axvline(t_omega_acc, color="0.6", ls=":", lw=0.8)
+        ax.set_xlabel("tω")
+        ax.set_ylabel("p_c / (ρ ω² L²)")
+        ax.set_title(f"rotating square patch, L/dx = {lod}")
+        ax.set_ylim(-0.2, 0.05)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_snapshots(results: list[dict], lod: int, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [r for r in results if r["l_over_dx"] == lod]
+    cols = sorted({tw for r in rows for tw in r["snaps"]})
+    fig, axes = plt.subplots(len(rows), len(cols), figsize=(3.4 * len(cols) + 1, 3.4 * len(rows)),
+                             squeeze=False, constrained_layout=True)
+    sc = None
+    for k, tw in enumerate(cols):
+        # one scale per column: the patch's extent (capped at 3.5 L against stray particles)
+        lim = 0.6
+        for r in rows:
+            if tw in r["snaps"]:
+                ext = np.quantile(np.abs(r["snaps"][tw][0]), 0.999) / r["side"]
+                lim = max(lim, 1.05 * float(ext))
+        lim = min(lim, 3.5)
+        for i, r in enumerate(rows):
+            ax = axes[i][k]
+            ax.set_aspect("equal")
+            ax.set_xlim(-lim, lim)
+            ax.set_ylim(-lim, lim)
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if tw not in r["snaps"]:
+                ax.set_title(f"{r['model']}, tω = {tw:g}: no data", fontsize=9)
+                continue
+            pos, p = r["snaps"][tw]
+            size = max(0.5, 4000.0 / len(p))
+            sc = ax.scatter(pos[:, 0] / r["side"], pos[:, 1] / r["side"], c=p / r["scale"], s=size,
+                            cmap="viridis", vmin=-0.16, vmax=0.02, linewidths=0)
+            ax.set_title(f"{r['model']}, tω = {tw:g}", fontsize=9)
+    if sc is not None:
+        fig.colorbar(sc, ax=axes, shrink=0.8, label="p / (ρ ω² L²)")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_tables(results: list[dict], out: Path) -> None:
+    with open(out / "square_patch.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["model", "l_over_dx", "max_abs_err_pa", "rel_err"])
+        for r in results:
+            w.writerow([r["model"], r["l_over_dx"], f"{r['max_abs_err_pa']:.4f}",
+                        f"{r['rel_err']:.5f}"])
+    tip_cols = sorted({tw for r in results for tw in r["tips"]})
+    with open(out / "square_patch_details.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["model", "l_over_dx", "n_particles", "steps", "runtime_s", "reached_t_omega",
+                    "first_step_pc_pa", "rmse_pa", "min_pair_over_dx_end", "mean_cg_iters",
+                    "max_ds_active_fraction"]
+                   + [f"tip_over_ref_{tw:g}" for tw in tip_cols] + ["failure"])
+        for r in results:
+            info = r["info"]
+            cg = float(np.mean(info["cg_iters"])) if len(info.get("cg_iters", [])) else math.nan
+            ds = (float(np.max(info["ds_active_fraction"]))
+                  if len(info.get("ds_active_fraction", [])) else math.nan)
+            tips = [f"{r['tips'][tw][0] / r['tips'][tw][1]:.4f}" if tw in r["tips"] else ""
+                    for tw in tip_cols]
+            w.writerow([r["model"], r["l_over_dx"], r["n"], r["steps"], f"{r['wall_s']:.1f}",
+                        f"{r['reached_t_omega']:.3f}", f"{r['first_pc_pa']:.3f}",
+                        f"{r['rmse_pa']:.3f}", f"{r['min_pair_over_dx']:.3f}", f"{cg:.1f}",
+                        f"{ds:.4f}"] + tips + [r["failure"] or ""])
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", default="experiments/out/square_patch", help="output directory")
+    p.add_argument("--quick", action="store_true",
+                   help="smoke test: L/dx = 20, tω = 0.5, MODEL1 and MODEL4")
+    p.add_argument("--models", default=None, help="comma-separated presets (default all four)")
+    p.add_argument("--resolutions", default=None, help="comma-separated L/dx (default 50,100)")
+    p.add_argument("--t-omega", type=float, default=2.0, help="accuracy window tω (default 2)")
+    p.add_argument("--t-omega-end", type=float, default=4.0,
+                   help="run length tω for the stability check (default 4)")
+    p.add_argument("--dtype", default="float64", choices=["float32", "float64"])
+    p.add_argument("--override", action="append", default=[],
+                   help="model field override KEY=VALUE for every model (diagnostics only)")
+    args = p.parse_args(argv)
+    if args.dtype == "float64":
+        jax.config.update("jax_enable_x64", True)
+    from jisph.model import PRESETS, get_model
+
+    if args.quick:
+        models = (args.models or "MODEL1,MODEL4").split(",")
+        lods = [int(v) for v in (args.resolutions or "20").split(",")]
+        t_acc = t_end = 0.5
+    else:
+        models = (args.models or ",".join(PRESETS)).split(",")
+        lods = [int(v) for v in (args.resolutions or "50,100").split(",")]
+        t_acc, t_end = args.t_omega, max(args.t_omega_end, args.t_omega)
+    overrides = _parse_override(args.override)
+    out = Path(args.out)
+    (out / "runs").mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    results = []
+    for lod in lods:
+        for name in models:
+            model = get_model(name.strip(), **overrides)
+            r = run_one(model, lod, t_end, t_acc, out, dtype=args.dtype)
+            results.append(r)
+            tips = ", ".join(f"{tw:g}: {a:.3f}/{b:.3f}" for tw, (a, b) in r["tips"].items())
+            status = "ok" if r["failure"] is None else f"FAILED: {r['failure']}"
+            print(f"{r['model']} L/dx={lod} N={r['n']}: {r['steps']} steps in {r['wall_s']:.1f} s, "
+                  f"reached tω={r['reached_t_omega']:.2f} ({status}); first-step p_c "
+                  f"{r['first_pc_pa']:.2f} Pa; max|err| (tω≤{t_acc:g}) "
+                  f"{r['max_abs_err_pa']:.2f} Pa = {100 * r['rel_err']:.2f} % of |p_c(0)|; "
+                  f"tip radius/L sim/ref {{{tips}}}; min pair {r['min_pair_over_dx']:.2f} dx",
+                  flush=True)
+            write_tables(results, out)
+    plot_pc(results, out / "square_patch_pc.png", t_acc)
+    for lod in lods:
+        plot_snapshots(results, lod, out / f"square_patch_snapshots_L{lod}.png")
+    total = time.perf_counter() - t_start
+    print(f"wrote {out / 'square_patch.csv'}, {out / 'square_patch_details.csv'} and plots; "
+          f"total runtime {total:.1f} s ({args.dtype}, {jax.devices()[0].platform})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,380 @@
+"""Checkpoint and restart: a stopped run continues bit for bit (same device, dtype, chunk_steps).
+
+A checkpoint file (HDF5, format ``jisph-checkpoint/1``) holds everything the time loop
+carries at a chunk boundary::
+
+    /                       attrs: format, jisph_version, created, status, config (JSON of
+                            Simulation.config()), t_end [s], chunk_steps, snapshot_every [s]
+                            (NaN: none), next_snapshot [s], cg_failures, reallocations,
+                            run_file, run_id, n_steps, n_snapshots (rows of the run file
+                            that belong to the checkpointed state), params (JSON)
+    /state/particles/<f>    every Particles field (r [m], u [m/s], p [Pa], rho, m, kind, d0,
+                            surface), in the run's dtype
+    /state/t [s], /state/step
+    /neighbours/idx, /neighbours/reference_position, /neighbours/error_code
+                            attrs max_occupancy, cell_list_capacity (-1: none), format
+
+It is replaced atomically (written beside, then renamed), so a run killed while writing one
+keeps the previous checkpoint. Use ``Simulation.run(..., checkpoint=PATH,
+checkpoint_every=SECONDS)`` to write them and :func:`restart` (or ``Simulation.run(t_end,
+restart_from=PATH, chunk_steps=...)``) to continue.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import json
+import math
+import os
+import re
+import time as _time
+import warnings
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import h5py
+import jax.numpy as jnp
+import numpy as np
+from jax_md.partition import PartitionError
+
+from jisph import __version__
+from jisph.model import ModelParams
+from jisph.state import Particles, SimState
+
+if TYPE_CHECKING:
+    from jisph.driver import RunResult, Simulation
+    from jisph.io import RunWriter
+
+FORMAT = "jisph-checkpoint/1"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint file is missing parts, foreign, or does not fit the simulation."""
+
+
+@dataclasses.dataclass
+class Resume:
+    """A checkpoint read back and fitted to a simulation (what ``run(restart_from=)`` uses)."""
+
+    path: Path
+    state: SimState
+    nbrs: Any
+    params: ModelParams
+    t_end: float
+    chunk_steps: int
+    snapshot_every: float | None
+    next_snapshot: float
+    cg_failures: int
+    reallocations: int
+    run_file: str | None
+    run_id: str | None
+    n_steps: int
+    n_snapshots: int
+    status: str
+
+    def open_writer(self, out=None) -> RunWriter | None:
+        """The checkpointed run's file, reopened to continue, if ``out`` is None or that file.
+
+        Returns None when the checkpointed run wrote no file or ``out`` names another file
+        (the caller then starts a new run file).
+        """
+        if self.run_file is None:
+            return None
+        if out is not None and Path(out).resolve() != Path(self.run_file).resolve():
+            return None
+        from jisph.io import RunWriter
+
+        return RunWriter.resume(self.run_file, run_id=self.run_id, n_steps=self.n_steps,
+                                n_snapshots=self.n_snapshots)
+
+
+def _normal(obj):
+    """JSON round trip with function reprs' addresses removed, for comparing configs."""
+    text = json.dumps(obj, default=repr, sort_keys=True)
+    return json.loads(re.sub(r" at 0x[0-9a-fA-F]+", "", text))
+
+
+def _diff(a, b, prefix: str = "") -> list[str]:
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for k in sorted(set(a) | set(b)):
+            out += _diff(a.get(k), b.get(k), f"{prefix}.{k}" if prefix else str(k))
+        return out
+    return [] if a == b else [f"{prefix or '<root>'}: checkpoint {a!r}, simulation {b!r}"]
+
+
+def save_checkpoint(
+    path,
+    sim: Simulation,
+    state: SimState,
+    nbrs,
+    *,
+    params: ModelParams,
+    t_end: float,
+    chunk_steps: int,
+    snapshot_every: float | None = None,
+    next_snapshot: float = math.inf,
+    cg_failures: int = 0,
+    reallocations: int = 0,
+    writer: RunWriter | None = None,
+    n_steps: int | None = None,
+    n_snapshots: int | None = None,
+    status: str = "running",
+) -> Path:
+    """Write a checkpoint of ``state`` (at a chunk boundary) and ``nbrs``; returns its path.
+
+    t_end: the run's end time [s]; snapshot_every / next_snapshot [s]: the snapshot schedule;
+    writer: the run's open file, whose committed rows (or n_steps / n_snapshots) belong to
+    ``state``. Raises OSError naming the path when it cannot be written.
+    """
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        f = h5py.File(tmp, "w")
+    except OSError as exc:
+        raise OSError(f"cannot write the checkpoint {path}: {exc}") from exc
+    with f:
+        a = f.attrs
+        a["format"] = FORMAT
+        a["jisph_version"] = __version__
+        a["created"] = _dt.datetime.now(_dt.UTC).isoformat()
+        a["status"] = status
+        a["config"] = json.dumps(sim.config(None), default=repr)
+        a["t_end"] = float(t_end)
+        a["chunk_steps"] = int(chunk_steps)
+        a["snapshot_every"] = math.nan if snapshot_every is None else float(snapshot_every)
+        a["next_snapshot"] = float(next_snapshot)
+        a["cg_failures"] = int(cg_failures)
+        a["reallocations"] = int(reallocations)
+        a["run_file"] = "" if writer is None else str(Path(writer.path).resolve())
+        a["run_id"] = "" if writer is None else writer.run_id
+        if writer is not None:
+            n_steps = writer.n_steps if n_steps is None else n_steps
+            n_snapshots = writer.n_snapshots if n_snapshots is None else n_snapshots
+        a["n_steps"] = int(n_steps or 0)
+        a["n_snapshots"] = int(n_snapshots or 0)
+        a["params"] = json.dumps({k: float(np.asarray(v)) for k, v in params._asdict().items()})
+        a["params_dtype"] = str(np.asarray(params[0]).dtype)
+        g = f.create_group("state")
+        pg = g.create_group("particles")
+        for k, v in state.particles._asdict().items():
+            pg.create_dataset(k, data=np.asarray(v))
+        g.create_dataset("t", data=np.asarray(state.t))
+        g.create_dataset("step", data=np.asarray(state.step))
+        ng = f.create_group("neighbours")
+        ng.create_dataset("idx", data=np.asarray(nbrs.idx))
+        ng.create_dataset("reference_position", data=np.asarray(nbrs.reference_position))
+        ng.create_dataset("error_code", data=np.asarray(nbrs.error.code))
+        ng.attrs["max_occupancy"] = int(nbrs.max_occupancy)
+        ng.attrs["cell_list_capacity"] = (
+            -1 if nbrs.cell_list_capacity is None else int(nbrs.cell_list_capacity)
+        )
+        ng.attrs["format"] = str(nbrs.format.name)
+    os.replace(tmp, path)
+    return path
+
+
+def read_checkpoint(path) -> dict:
+    """A checkpoint file as ``{"attrs", "particles", "t", "step", "neighbours"}`` (NumPy).
+
+    Raises FileNotFoundError for a missing file and :class:`CheckpointError` (a ValueError),
+    naming the file and key, for a file that is not HDF5, not a checkpoint, or incomplete.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no such checkpoint file: {path}")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise CheckpointError(f"{path} is not a readable HDF5 file ({exc})") from exc
+    with f:
+        fmt = f.attrs.get("format")
+        if fmt != FORMAT:
+            hint = " (that is a run file; pass the checkpoint file)" if fmt == "jisph-run/1" else ""
+            raise CheckpointError(
+                f"{path} is not a jisph checkpoint: root attribute 'format' is {fmt!r}, "
+                f"expected {FORMAT!r}{hint}"
+            )
+        need = [f"state/particles/{k}" for k in Particles._fields] + [
+            "state/t", "state/step", "neighbours/idx", "neighbours/reference_position",
+            "neighbours/error_code",
+        ]
+        for key in need:
+            if key not in f:
+                raise CheckpointError(f"{path} lacks /{key} (a damaged checkpoint)")
+        attrs = {k: f.attrs[k] for k in f.attrs}
+        for key in ("config", "t_end", "chunk_steps", "params", "n_steps", "n_snapshots"):
+            if key not in attrs:
+                raise CheckpointError(f"{path} lacks the root attribute {key!r}")
+        try:
+            return {
+                "attrs": attrs,
+                "particles": {k: f[f"state/particles/{k}"][()] for k in Particles._fields},
+                "t": f["state/t"][()],
+                "step": f["state/step"][()],
+                "neighbours": {
+                    **{k: f[f"neighbours/{k}"][()] for k in f["neighbours"]},
+                    **{k: f["neighbours"].attrs[k] for k in f["neighbours"].attrs},
+                },
+            }
+        except (OSError, KeyError) as exc:
+            raise CheckpointError(f"{path} is a damaged checkpoint: {exc}") from exc
+
+
+def load_checkpoint(path, sim: Simulation, *, chunk_steps: int | None = None) -> Resume:
+    """Read a checkpoint and fit it to ``sim`` (same scene, model and dtype).
+
+    The neighbour list is rebuilt with the checkpoint's idx, reference positions, capacity and
+    cell-list capacity, so the summation order, hence every bit, is the same.
+    Raises :class:`CheckpointError` listing what differs when the checkpoint belongs to
+    another configuration; warns when ``chunk_steps`` differs from the checkpointed run's.
+    """
+    path = Path(path)
+    ck = read_checkpoint(path)
+    a = ck["attrs"]
+    if chunk_steps is not None and int(chunk_steps) != int(a["chunk_steps"]):
+        warnings.warn(
+            f"chunk_steps = {chunk_steps} differs from the checkpointed run's "
+            f"{int(a['chunk_steps'])} ({path}): the continuation may differ in the last bits; "
+            "jisph.checkpoint.restart() uses the checkpointed value",
+            stacklevel=3,
+        )
+    try:
+        saved_cfg = json.loads(a["config"])
+    except json.JSONDecodeError as exc:
+        raise CheckpointError(f"{path}: root attribute 'config' is not valid JSON") from exc
+    diffs = _diff(_normal(saved_cfg), _normal(sim.config(None)))
+    if diffs:
+        raise CheckpointError(
+            f"{path} was written by another configuration; build the Simulation with the same "
+            "scene, model and dtype. Differences: " + "; ".join(diffs[:8])
+            + (f" (and {len(diffs) - 8} more)" if len(diffs) > 8 else "")
+        )
+    kind = np.asarray(sim.scene.kind)
+    pk = ck["particles"]
+    if pk["kind"].shape != kind.shape or not np.array_equal(pk["kind"], kind):
+        raise CheckpointError(
+            f"{path}: /state/particles/kind differs from the scene's particle kinds"
+        )
+    parts = Particles(**{k: jnp.asarray(v) for k, v in pk.items()})
+    if parts.r.dtype != jnp.dtype(sim.dtype):
+        raise CheckpointError(
+            f"{path}: /state/particles/r has dtype {parts.r.dtype}, the simulation uses "
+            f"{jnp.dtype(sim.dtype)}"
+        )
+    state = SimState(particles=parts, t=jnp.asarray(ck["t"]), step=jnp.asarray(ck["step"]))
+    nb = ck["neighbours"]
+    fresh = sim.search.allocate(parts.r)
+    if fresh.format.name != nb.get("format", fresh.format.name):
+        raise CheckpointError(
+            f"{path}: neighbour list format {nb['format']} differs from {fresh.format.name}"
+        )
+    cap = int(nb["cell_list_capacity"])
+    nbrs = dataclasses.replace(
+        fresh,
+        idx=jnp.asarray(nb["idx"]),
+        reference_position=jnp.asarray(nb["reference_position"]),
+        error=PartitionError(jnp.asarray(nb["error_code"], jnp.uint8)),
+        max_occupancy=int(nb["max_occupancy"]),
+        cell_list_capacity=None if cap < 0 else cap,
+    )
+    pdtype = a.get("params_dtype", "float64")
+    params = ModelParams(
+        **{k: jnp.asarray(v, pdtype) for k, v in json.loads(a["params"]).items()}
+    )
+    every = float(a.get("snapshot_every", math.nan))
+    return Resume(
+        path=path, state=state, nbrs=nbrs, params=params, t_end=float(a["t_end"]),
+        chunk_steps=int(a["chunk_steps"]),
+        snapshot_every=None if math.isnan(every) else every,
+        next_snapshot=float(a.get("next_snapshot", math.inf)),
+        cg_failures=int(a.get("cg_failures", 0)), reallocations=int(a.get("reallocations", 0)),
+        run_file=str(a.get("run_file", "")) or None, run_id=str(a.get("run_id", "")) or None,
+        n_steps=int(a["n_steps"]), n_snapshots=int(a["n_snapshots"]),
+        status=str(a.get("status", "")),
+    )
+
+
+def restart(sim: Simulation, path, *, t_end: float | None = None, **run_kwargs) -> RunResult:
+    """Continue the run checkpointed at ``path`` with ``sim`` (built like the original).
+
+    t_end [s] defaults to the checkpointed run's; chunk_steps and snapshot_every default to
+    the checkpointed ones (the same chunk_steps keeps the continuation bit for bit). The run
+    file is continued in place unless ``out=`` names another one; pass ``checkpoint=`` to keep
+    checkpointing (it may be the same path). Other keywords go to ``Simulation.run``.
+    """
+    ck = read_checkpoint(path)
+    a = ck["attrs"]
+    every = float(a.get("snapshot_every", math.nan))
+    run_kwargs.setdefault("chunk_steps", int(a["chunk_steps"]))
+    run_kwargs.setdefault("snapshot_every", None if math.isnan(every) else every)
+    return sim.run(float(a["t_end"]) if t_end is None else t_end, restart_from=path,
+                   **run_kwargs)
+
+
+class Checkpointer:
+    """What ``Simulation.run`` uses to write checkpoints while it runs.
+
+    every: wall-clock seconds between checkpoints (None: only at the end of the run and when
+    it stops on an exception or Ctrl-C; 0: after every chunk).
+    """
+
+    def __init__(self, path, every: float | None, *, sim: Simulation, t_end: float,
+                 chunk_steps: int, snapshot_every: float | None, params: ModelParams,
+                 writer: RunWriter | None):
+        if every is not None and not every >= 0:
+            raise ValueError(f"checkpoint_every = {every} must be >= 0 (seconds) or None")
+        self.path = Path(path)
+        if self.path.is_dir():
+            raise OSError(f"cannot write the checkpoint {self.path}: it is a directory")
+        self.every = every
+        self.common = dict(sim=sim, params=params, t_end=t_end, chunk_steps=chunk_steps,
+                           snapshot_every=snapshot_every, writer=writer)
+        self._last: dict | None = None
+        self._saved = True
+        self._t_saved = _time.perf_counter()
+
+    def mark(self, state: SimState, nbrs, *, next_snapshot: float, cg_failures: int,
+             reallocations: int, force: bool = False) -> bool:
+        """Record an accepted chunk boundary; write a checkpoint if due (or ``force``)."""
+        w = self.common["writer"]
+        self._last = dict(
+            state=state, nbrs=nbrs, next_snapshot=next_snapshot, cg_failures=cg_failures,
+            reallocations=reallocations, n_steps=None if w is None else w.n_steps,
+            n_snapshots=None if w is None else w.n_snapshots,
+        )
+        self._saved = False
+        due = self.every is not None and _time.perf_counter() - self._t_saved >= self.every
+        if force or due:
+            self._save("running")
+            return True
+        return False
+
+    def _save(self, status: str) -> None:
+        last, c = self._last, self.common
+        save_checkpoint(
+            self.path, c["sim"], last["state"], last["nbrs"], params=c["params"],
+            t_end=c["t_end"], chunk_steps=c["chunk_steps"], snapshot_every=c["snapshot_every"],
+            next_snapshot=last["next_snapshot"], cg_failures=last["cg_failures"],
+            reallocations=last["reallocations"], writer=c["writer"], n_steps=last["n_steps"],
+            n_snapshots=last["n_snapshots"], status=status,
+        )
+        self._saved = True
+        self._t_saved = _time.perf_counter()
+
+    def finish(self, status: str) -> None:
+        """At the end of the run (``"complete"``) or when it stops on an exception: save the
+        last accepted chunk boundary. A failing save after an exception only warns, so that
+        it does not hide the original error.
+        """
+        if self._last is None:
+            return
+        if status == "complete":
+            self._save(status)
+            return
+        try:
+            self._save(status)
+        except Exception as exc:  # noqa: BLE001
+            warnings.warn(f"could not write the checkpoint {self.path}: {exc}", stacklevel=2)

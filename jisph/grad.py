@@ -1,0 +1,240 @@
+"""Differentiable rollouts: ``lax.scan`` with rematerialisation, probe losses, FD checks (SPEC §10).
+
+A rollout scans the pure step of :func:`jisph.step.make_step` over a fixed number of steps.
+Reverse-mode AD through a plain scan stores every intermediate of every step (pair arrays,
+kernel values, …): memory then grows like ``n_steps × (whole step)``. Here each step (or each
+block of ``checkpoint_every`` steps) is wrapped in :func:`jax.checkpoint`, so the backward
+pass keeps only the scan *carry* (state and neighbour list) at the block boundaries and
+recomputes each block's interior when it gets there. With blocks of about √n steps the stored
+carries also grow only like √n. The PPE solve is differentiated implicitly (its derivative
+is a second, transposed PCG solve, see :mod:`jisph.ppe`), never through the PCG loop.
+
+What is differentiable, and what is not:
+
+- ``alpha_ds`` (DS radius) and ``kappa`` (HL Laplacian factor) enter the arithmetic and have
+  a useful derivative. The loss is only *piecewise* smooth in ``alpha_ds``: DS acts on the
+  pairs closer than α d, and a pair switching in or out of that set (at some step) is a kink
+  in the loss. Central differences must not straddle one (see tests/test_grad.py).
+- ``beta`` (free-surface threshold) enters only through comparisons ρ < βρ0: its AD
+  derivative is exactly 0, and the true loss is piecewise constant (a jump each time a
+  particle changes surface status). It is carried in :class:`~jisph.model.ModelParams` for
+  uniformity, not for fitting.
+- The neighbour list (cutoff, box) passes through ``stop_gradient`` inside jax-md: a
+  parameter that should move the support must enter the kernel, not the list.
+- An overflow of the fixed-capacity neighbour list inside the rollout raises nothing: every
+  function here returns the final list (or its overflow flag) so the caller can check it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+
+from jisph.model import ModelParams
+from jisph.state import SimState
+
+__all__ = [
+    "LossAux",
+    "ProbeLoss",
+    "central_difference",
+    "make_probe_loss",
+    "rollout",
+    "step_times",
+]
+
+
+def _scan_steps(step: Callable, state, nbrs, params, n: int, remat: bool):
+    def body(carry, _):
+        st, nb = carry
+        st, nb, info, pv = step(st, nb, params)
+        return (st, nb), (info, pv)
+
+    if remat:
+        body = jax.checkpoint(body, prevent_cse=False)
+    (state, nbrs), (infos, pvals) = jax.lax.scan(body, (state, nbrs), None, length=n)
+    return state, nbrs, infos, pvals
+
+
+def rollout(
+    step: Callable,
+    state: SimState,
+    nbrs,
+    params: ModelParams,
+    n_steps: int,
+    *,
+    checkpoint_every: int = 1,
+):
+    """Advance ``n_steps`` with ``step``; returns ``(state, nbrs, infos, probe_values)``.
+
+    infos: :class:`~jisph.state.StepInfo` with a leading (n_steps,) axis; probe_values:
+    (n_steps, n_probes) pressures [Pa] after each step.
+
+    checkpoint_every: 0 — no rematerialisation (reverse mode stores every intermediate of
+    every step; fastest, most memory); 1 — each step is a :func:`jax.checkpoint` (the
+    backward pass stores one carry per step and recomputes that step); k > 1 — blocks of k
+    steps, each block a checkpoint around an inner scan (stores n/k carries plus, while one
+    block is being differentiated, k carries of that block; k ≈ √n minimises the total).
+    The forward values are identical in all three modes.
+    """
+    n_steps = int(n_steps)
+    k = int(checkpoint_every)
+    if n_steps < 1:
+        raise ValueError(f"n_steps = {n_steps} must be >= 1")
+    if k < 0:
+        raise ValueError(f"checkpoint_every = {k} must be >= 0")
+    if k <= 1:
+        return _scan_steps(step, state, nbrs, params, n_steps, remat=k == 1)
+
+    n_blocks, rest = divmod(n_steps, k)
+
+    def block(carry, _):
+        st, nb = carry
+        st, nb, infos, pvals = _scan_steps(step, st, nb, params, k, remat=True)
+        return (st, nb), (infos, pvals)
+
+    block = jax.checkpoint(block, prevent_cse=False)
+    parts = []
+    if n_blocks:
+        (state, nbrs), (infos, pvals) = jax.lax.scan(
+            block, (state, nbrs), None, length=n_blocks
+        )
+        flat = jax.tree_util.tree_map(lambda a: a.reshape((n_blocks * k,) + a.shape[2:]),
+                                      (infos, pvals))
+        parts.append(flat)
+    if rest:
+        state, nbrs, infos, pvals = _scan_steps(step, state, nbrs, params, rest, remat=True)
+        parts.append((infos, pvals))
+    infos, pvals = jax.tree_util.tree_map(lambda *a: jnp.concatenate(a), *parts)
+    return state, nbrs, infos, pvals
+
+
+def step_times(dt: float, n_steps: int, t0: float = 0.0) -> np.ndarray:
+    """Times [s] after each of ``n_steps`` fixed steps of ``dt`` [s] from ``t0``."""
+    return t0 + dt * np.arange(1, int(n_steps) + 1)
+
+
+class LossAux(NamedTuple):
+    """What a probe loss returns beside its value.
+
+    probe: (n_steps,) probe pressure history [Pa]; t: (n_steps,) times [s];
+    overflow: neighbour-list overflow flag (True: the result is invalid, reallocate);
+    cg_converged: every PCG solve met its tolerance; ds_active_fraction: (n_steps,) DS
+    active pair fraction (its changes mark where the loss has kinks in alpha_ds).
+    """
+
+    probe: Array
+    t: Array
+    overflow: Array
+    cg_converged: Array
+    ds_active_fraction: Array
+
+
+class ProbeLoss(NamedTuple):
+    """A probe loss and what it was built from (see :func:`make_probe_loss`)."""
+
+    fn: Callable[[ModelParams], tuple[Array, LossAux]]
+    times: np.ndarray
+    target: np.ndarray
+    weights: np.ndarray
+    probe_index: int
+
+
+def make_probe_loss(
+    sim,
+    target: Callable[[np.ndarray], np.ndarray] | np.ndarray,
+    *,
+    n_steps: int,
+    probe: str = "wall",
+    t_min: float = 0.0,
+    checkpoint_every: int = 1,
+    state: SimState | None = None,
+    nbrs=None,
+) -> ProbeLoss:
+    """Loss(params) = mean over steps with t ≥ t_min of (p_probe(t) − target(t))² [Pa²].
+
+    sim: a :class:`~jisph.driver.Simulation` with a *fixed* time step (``scene.physics.dt``),
+    so that the step times do not depend on the parameters and the target can be evaluated
+    once on the host. target: t [s] → pressure [Pa] (e.g. ``scene.theory["wall"]``), or an
+    array of the (n_steps,) target pressures [Pa]. probe: a probe name of the scene.
+    checkpoint_every: see :func:`rollout`. state, nbrs: start (default: the scene's initial
+    state and the simulation's list).
+
+    Returns a :class:`ProbeLoss`; ``fn(params) -> (loss, LossAux)`` is pure and jittable,
+    for ``jax.value_and_grad(fn, has_aux=True)``. It does not check the overflow flag: the
+    caller must (``aux.overflow``).
+    """
+    dt = sim.scene.physics.dt
+    if dt is None:
+        raise ValueError(
+            "make_probe_loss needs a fixed time step (scene built with dt=...): with the "
+            "adaptive step the probe times would depend on the parameters"
+        )
+    names = [p.name for p in sim.scene.probes]
+    if probe not in names:
+        raise ValueError(f"probe = {probe!r} is not one of the scene's probes {names}")
+    k = names.index(probe)
+    n_steps = int(n_steps)
+    t0 = 0.0 if state is None else float(state.t)
+    times = step_times(dt, n_steps, t0)
+    if callable(target):
+        tgt = np.asarray(target(times), dtype=np.float64)
+    else:
+        tgt = np.asarray(target, dtype=np.float64)
+    if tgt.shape != (n_steps,):
+        raise ValueError(f"target has shape {tgt.shape}, expected ({n_steps},)")
+    w = (times >= t_min - 1e-12 * dt).astype(np.float64)
+    if not np.any(w):
+        raise ValueError(f"t_min = {t_min} s leaves no step in the window (t ≤ {times[-1]:.4g} s)")
+    w = w / w.sum()
+    step = sim.make_step()
+    state0 = sim.initial_state() if state is None else state
+    nbrs0 = sim.nbrs if nbrs is None else nbrs
+    dtype = sim.dtype
+    tgt_j = jnp.asarray(tgt, dtype)
+    w_j = jnp.asarray(w, dtype)
+
+    def fn(params: ModelParams):
+        params = jax.tree_util.tree_map(lambda v: jnp.asarray(v, dtype), params)
+        _, nb, infos, pvals = rollout(
+            step, state0, nbrs0, params, n_steps, checkpoint_every=checkpoint_every
+        )
+        pr = pvals[:, k]
+        loss = jnp.sum(w_j * (pr - tgt_j) ** 2)
+        aux = LossAux(
+            probe=pr,
+            t=infos.t,
+            overflow=nb.did_buffer_overflow.astype(bool),
+            cg_converged=jnp.all(infos.cg_converged),
+            ds_active_fraction=infos.ds_active_fraction,
+        )
+        return loss, aux
+
+    return ProbeLoss(fn=fn, times=times, target=tgt, weights=w, probe_index=k)
+
+
+def central_difference(
+    f: Callable[[ModelParams], Array],
+    params: ModelParams,
+    field: str,
+    eps: float,
+) -> float:
+    """(f(θ + ε e_field) − f(θ − ε e_field)) / 2ε for one field of ``params``.
+
+    f: params → scalar (the first output is used if f returns a tuple); eps: absolute step in
+    the field's units. Truncation error is O(ε²·f'''), round-off O(δf/ε) with δf the noise
+    of f (PCG tolerance × |f|): choose ε where both are small, and where no kink of a
+    piecewise-smooth f lies within ±ε.
+    """
+    def value(p):
+        out = f(p)
+        return float(out[0] if isinstance(out, tuple) else out)
+
+    base = float(getattr(params, field))
+    plus = value(params._replace(**{field: base + eps}))
+    minus = value(params._replace(**{field: base - eps}))
+    return (plus - minus) / (2.0 * eps)

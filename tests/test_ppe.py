@@ -1,0 +1,165 @@
+"""PPE: a manufactured Poisson problem with Dirichlet and Neumann parts, the PCG solver's
+reporting, and its implicit derivative (SPEC §5.5)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jisph import operators as ops
+from jisph import ppe
+from jisph.kernel import lattice_sum
+from jisph.neighbours import NeighbourSearch
+from jisph.scenes.builder import lattice
+
+H_OVER_DX = 1.3
+
+
+def exact(r):
+    x, y = r[:, 0], r[:, 1]
+    return (1 - y**2) * np.cos(np.pi * x / 2)
+
+
+def exact_laplacian(r):
+    x, y = r[:, 0], r[:, 1]
+    c = np.cos(np.pi * x / 2)
+    return -2 * c - (np.pi**2 / 4) * (1 - y**2) * c
+
+
+def lattice_kappa():
+    """κ that makes the hl Laplacian equal, on the regular lattice, to the divergence-of-gradient
+    the pair-sum source implies: the lattice moment of the source (Σ V F x², 0.964 at
+    h = 1.3dx) over that of the Laplacian (Σ V (W'' − W'/r) r²/8, 1.019 at κ = ½)."""
+    import jisph.kernel as k
+
+    i = np.arange(-4, 5)
+    gx, gy = np.meshgrid(i, i)
+    xx = gx.ravel() * 1.0
+    rr = np.sqrt(gx**2 + gy**2).ravel() * 1.0
+    keep = rr > 0
+    xx, rr = xx[keep], rr[keep]
+    vol = 1.0 / lattice_sum(H_OVER_DX)
+    fr = np.asarray(k.f(jnp.asarray(rr), H_OVER_DX))
+    w2 = np.asarray(k.d2w(jnp.asarray(rr), H_OVER_DX)) - fr
+    lap_moment = vol * np.sum(w2 * rr**2) / 8.0  # 1 for an exact κ = ½ Laplacian
+    src_moment = -vol * np.sum(fr * xx**2)  # 1 for an exact divergence
+    return 0.5 * src_moment / lap_moment
+
+
+def exact_gradient(r):
+    x, y = r[:, 0], r[:, 1]
+    return np.stack(
+        [-(np.pi / 2) * (1 - y**2) * np.sin(np.pi * x / 2), -2 * y * np.cos(np.pi * x / 2)], 1
+    )
+
+
+def manufactured(n: int, kappa: float):
+    """Unit square: Neumann ∂p/∂n = 0 on x = 0 and y = 0 through wall particles with two dummy
+    layers slaved to them (the step's lumped wall rows); Dirichlet ghosts (exact values) on
+    x ≥ 1 and y ≥ 1.
+
+    The source is built the way the step builds it: S = ∇·G with G = ∇p/ρ0 as a pair sum
+    (the analogue of ∇·u*/Δt), boundary particles carrying G = 0 (a wall at rest), and the
+    fluid–boundary pair terms moved to the wall rows; the dummies are extrapolated from their
+    wall with the exact field (the analogue of the hydrostatic extrapolation).
+    """
+    dx = 1.0 / n
+    r = lattice((-2 * dx, -2 * dx), (1 + 3 * dx, 1 + 3 * dx), dx)
+    eps = 1e-9
+    x, y = r[:, 0], r[:, 1]
+    dirichlet = (x > 1 - eps) | (y > 1 - eps)
+    wall = ~dirichlet & (((np.abs(x) < eps) & (y > -eps)) | ((np.abs(y) < eps) & (x > -eps)))
+    dummy = ~dirichlet & ~wall & ((x < 0) | (y < 0))
+    boundary = wall | dummy
+    walls = np.flatnonzero(wall)
+    group = np.arange(len(r))
+    for i in np.flatnonzero(dummy):
+        group[i] = walls[np.argmin(np.sum((r[walls] - r[i]) ** 2, axis=1))]
+    h = H_OVER_DX * dx
+    rj = jnp.asarray(r)
+    search = NeighbourSearch(cutoff=2 * h, skin=0.0, lower=tuple(r.min(0)), upper=tuple(r.max(0)))
+    pr = ops.make_pairs(rj, search.allocate(rj).idx, h)
+    rho0 = 1.0
+    m = jnp.full(len(r), rho0 * dx * dx / lattice_sum(H_OVER_DX))
+    a = ops.laplacian_weights(pr, "hl", m=m, rho=jnp.full(len(r), rho0), rho0=rho0, kappa=kappa, h=h)
+    bnd = jnp.asarray(boundary)
+    bj = ops.gather(bnd, pr.j)
+    a = jnp.where(bnd[:, None] & bj, 0.0, a)
+    pw = jnp.where(bnd[:, None] == bj, 1.0, jnp.where(bnd[:, None], 2.0, 0.0))
+    grad = jnp.asarray(np.where(boundary[:, None], 0.0, exact_gradient(r)) / rho0)
+    source = -ops.density_rate(pr, grad, m, pw) / rho0
+    unknown = ~dirichlet & ~dummy
+    system = ppe.System(
+        a=a, j=pr.j, unknown=jnp.asarray(unknown), group=jnp.asarray(group),
+        dummy=jnp.asarray(dummy), lump=True,
+    )
+    pe = exact(r)
+    offset = np.where(dummy, pe - pe[group], 0.0) + np.where(dirichlet, pe, 0.0)
+    return r, system, source, jnp.asarray(offset), unknown, pe
+
+
+@pytest.fixture(scope="module")
+def convergence():
+    kappa = lattice_kappa()
+    errs = []
+    for n in (10, 20, 40):
+        r, system, source, offset, unknown, pe = manufactured(n, kappa)
+        p, info = ppe.solve(system, source, offset, jnp.zeros(len(r)), tol=1e-12, maxiter=5000)
+        assert bool(info.converged)
+        err = np.abs(np.asarray(p) - pe)[unknown]
+        errs.append((err.max(), err.mean()))
+    return np.array(errs)
+
+
+def test_manufactured_problem_converges(convergence):
+    """Expected order: 1. The interior is O(dx²) with the lattice-consistent κ and the Dirichlet
+    ghosts are exact, but the Neumann rows see the wall-normal gradient at the first fluid
+    layer (G_b = 0 at the wall, ∂p/∂n = O(dx) one layer in), an O(dx) flux error. Measured
+    (max error over unknowns): 0.059, 0.034, 0.018 at n = 10, 20, 40; mean 0.015, 0.0059, 0.0025."""
+    max_err, mean_err = convergence[:, 0], convergence[:, 1]
+    orders = np.log2(max_err[:-1] / max_err[1:])
+    assert np.all(orders > 0.75), orders
+    assert np.all(np.log2(mean_err[:-1] / mean_err[1:]) > 1.0)
+    assert max_err[-1] < 0.025
+
+
+def test_solver_reports_iterations_and_failure():
+    r, system, source, offset, unknown, pe = manufactured(10, lattice_kappa())
+    p, info = ppe.solve(system, source, offset, jnp.zeros(len(r)), tol=1e-10, maxiter=5000)
+    assert bool(info.converged) and 0 < int(info.iterations) < 5000
+    assert float(info.residual) <= 1e-10
+    # warm start from the solution: (almost) no work
+    _, info2 = ppe.solve(system, source, offset, p, tol=1e-10, maxiter=5000)
+    assert int(info2.iterations) <= 2
+    # starved of iterations: not converged, and said so
+    _, info3 = ppe.solve(system, source, offset, jnp.zeros(len(r)), tol=1e-10, maxiter=3)
+    assert not bool(info3.converged) and int(info3.iterations) == 3
+    assert float(info3.residual) > 1e-10
+
+
+def test_operator_is_symmetric_positive_definite():
+    r, system, *_ = manufactured(8, lattice_kappa())
+    matvec, diag = ppe.make_operator(system)
+    n = len(r)
+    unk = np.flatnonzero(np.asarray(system.unknown))
+    eye = jnp.eye(n)
+    k = np.asarray(jax.vmap(matvec)(eye[unk]))[:, unk]
+    assert np.allclose(k, k.T, atol=1e-10 * np.abs(k).max())
+    assert np.linalg.eigvalsh(0.5 * (k + k.T)).min() > 0
+    assert np.allclose(np.diag(k), np.asarray(diag)[unk])
+
+
+def test_implicit_derivative_matches_finite_difference():
+    r, system, source, offset, unknown, pe = manufactured(8, lattice_kappa())
+
+    def probe(scale, kappa_scale):
+        sys2 = system._replace(a=system.a * kappa_scale)
+        p, _ = ppe.solve(sys2, source * scale, offset, jnp.zeros(len(r)), tol=1e-13, maxiter=5000)
+        return p[len(r) // 3]
+
+    g = jax.grad(probe, argnums=(0, 1))(1.0, 1.0)
+    eps = 1e-5
+    fd0 = (probe(1 + eps, 1.0) - probe(1 - eps, 1.0)) / (2 * eps)
+    fd1 = (probe(1.0, 1 + eps) - probe(1.0, 1 - eps)) / (2 * eps)
+    assert float(g[0]) == pytest.approx(float(fd0), rel=1e-6)
+    assert float(g[1]) == pytest.approx(float(fd1), rel=1e-6)
