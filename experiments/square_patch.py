@@ -30,6 +30,7 @@ import csv
 import math
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import jax
@@ -73,7 +74,9 @@ def run_one(model, l_over_dx: int, t_omega_end: float, t_omega_acc: float, out: 
             dtype: str, omega: float = 1.0, side: float = 1.0) -> dict:
     """Run one model at one resolution in segments; returns histories, snapshots and metrics."""
     from jisph import Simulation, SimulationError
+    from jisph.driver import CGWarning
     from jisph.io import load
+    from jisph.neighbours import DomainError
     from jisph.scenes import square_patch as sp
 
     scene = sp.build(model=model, l_over_dx=l_over_dx, side=side, omega=omega,
@@ -92,13 +95,17 @@ def run_one(model, l_over_dx: int, t_omega_end: float, t_omega_acc: float, out: 
     failure = None
     reached = 0.0
     steps = 0
+    cg_failures = 0
     t0 = time.perf_counter()
     for k, tw in enumerate(stops):
         path = out / "runs" / f"{model.name}_L{l_over_dx}_seg{k}.h5"
         try:
-            res = sim.run(tw / omega, state=state, out=path, progress=False, chunk_steps=50)
-        except SimulationError as exc:
-            failure = str(exc)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", CGWarning)  # counted in res.cg_failures
+                res = sim.run(tw / omega, state=state, out=path, progress=False, chunk_steps=50)
+        except (SimulationError, DomainError) as exc:
+            # the chunk that failed is not in the run file; what came before it is
+            failure = f"{type(exc).__name__}: {exc}"
             run = load(path)
             times.append(run["probes"]["time"])
             pcs.append(run["probes"]["center"])
@@ -113,6 +120,7 @@ def run_one(model, l_over_dx: int, t_omega_end: float, t_omega_acc: float, out: 
         for f_, v in res.info.items():
             infos.setdefault(f_, []).append(np.asarray(v, float))
         steps += res.steps
+        cg_failures += res.cg_failures
         state = res.state
         reached = tw
         r = np.asarray(state.particles.r)
@@ -125,12 +133,13 @@ def run_one(model, l_over_dx: int, t_omega_end: float, t_omega_acc: float, out: 
     info = {k: np.concatenate(v) for k, v in infos.items()}
     ref = scene.theory["center"](t)
     acc = (t * omega <= t_omega_acc + 1e-9) & (t > 0)
-    if reached >= t_omega_acc - 1e-9 and np.all(np.isfinite(pc[acc])):
-        err = np.abs(pc[acc] - ref[acc])
-        max_err = float(np.max(err))
+    err = np.abs(pc[acc] - ref[acc])
+    err_upto = float(np.max(err)) if len(err) else math.nan
+    if reached >= t_omega_acc - 1e-9 and np.all(np.isfinite(err)):
+        max_err = err_upto
         rmse = float(np.sqrt(np.mean(err**2)))
     else:
-        max_err = rmse = math.nan
+        max_err = rmse = math.nan  # not measurable: the run died inside the window
     r_end = np.asarray(state.particles.r)
     tips = {tw: (radius[tw], float(sp.reference_tip_radius(tw / omega, side=side, omega=omega)))
             for tw in radius if 0 < tw <= 2.0 + 1e-9}
@@ -139,7 +148,8 @@ def run_one(model, l_over_dx: int, t_omega_end: float, t_omega_acc: float, out: 
         "wall_s": wall, "reached_t_omega": reached, "failure": failure,
         "t": t, "pc": pc, "ref": ref, "info": info, "snaps": snaps, "radius": radius,
         "tips": tips, "max_abs_err_pa": max_err, "rel_err": max_err / abs(sp.P_CENTER_0 * scale),
-        "rmse_pa": rmse, "first_pc_pa": float(pc[1]) if len(pc) > 1 else math.nan,
+        "rmse_pa": rmse, "max_err_until_failure_pa": err_upto, "cg_failures": cg_failures,
+        "first_pc_pa": float(pc[1]) if len(pc) > 1 else math.nan,
         "min_pair_over_dx": min_pair_distance(r_end) / scene.physics.dx,
         "scale": scale, "side": side,
     }
@@ -228,7 +238,8 @@ def write_tables(results: list[dict], out: Path) -> None:
     with open(out / "square_patch_details.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["model", "l_over_dx", "n_particles", "steps", "runtime_s", "reached_t_omega",
-                    "first_step_pc_pa", "rmse_pa", "min_pair_over_dx_end", "mean_cg_iters",
+                    "first_step_pc_pa", "rmse_pa", "max_err_until_end_or_failure_pa",
+                    "min_pair_over_dx_end", "mean_cg_iters", "cg_failures",
                     "max_ds_active_fraction"]
                    + [f"tip_over_ref_{tw:g}" for tw in tip_cols] + ["failure"])
         for r in results:
@@ -240,7 +251,8 @@ def write_tables(results: list[dict], out: Path) -> None:
                     for tw in tip_cols]
             w.writerow([r["model"], r["l_over_dx"], r["n"], r["steps"], f"{r['wall_s']:.1f}",
                         f"{r['reached_t_omega']:.3f}", f"{r['first_pc_pa']:.3f}",
-                        f"{r['rmse_pa']:.3f}", f"{r['min_pair_over_dx']:.3f}", f"{cg:.1f}",
+                        f"{r['rmse_pa']:.3f}", f"{r['max_err_until_failure_pa']:.3f}",
+                        f"{r['min_pair_over_dx']:.3f}", f"{cg:.1f}", r["cg_failures"],
                         f"{ds:.4f}"] + tips + [r["failure"] or ""])
 
 
@@ -286,7 +298,8 @@ def main(argv: list[str] | None = None) -> int:
                   f"reached tω={r['reached_t_omega']:.2f} ({status}); first-step p_c "
                   f"{r['first_pc_pa']:.2f} Pa; max|err| (tω≤{t_acc:g}) "
                   f"{r['max_abs_err_pa']:.2f} Pa = {100 * r['rel_err']:.2f} % of |p_c(0)|; "
-                  f"tip radius/L sim/ref {{{tips}}}; min pair {r['min_pair_over_dx']:.2f} dx",
+                  f"tip radius/L sim/ref {{{tips}}}; min pair {r['min_pair_over_dx']:.2f} dx; "
+                  f"{r['cg_failures']} PCG misses",
                   flush=True)
             write_tables(results, out)
     plot_pc(results, out / "square_patch_pc.png", t_acc)

@@ -44,7 +44,7 @@ from jisph.state import Particles, SimState
 
 if TYPE_CHECKING:
     from jisph.driver import RunResult, Simulation
-    from jisph.io import RunWriter
+    from jisph.io import PathLike, RunWriter
 
 FORMAT = "jisph-checkpoint/1"
 
@@ -73,7 +73,7 @@ class Resume:
     n_snapshots: int
     status: str
 
-    def open_writer(self, out=None) -> RunWriter | None:
+    def open_writer(self, out: PathLike | None = None) -> RunWriter | None:
         """The checkpointed run's file, reopened to continue, if ``out`` is None or that file.
 
         Returns None when the checkpointed run wrote no file or ``out`` names another file
@@ -105,10 +105,10 @@ def _diff(a, b, prefix: str = "") -> list[str]:
 
 
 def save_checkpoint(
-    path,
+    path: PathLike,
     sim: Simulation,
     state: SimState,
-    nbrs,
+    nbrs: Any,
     *,
     params: ModelParams,
     t_end: float,
@@ -176,7 +176,7 @@ def save_checkpoint(
     return path
 
 
-def read_checkpoint(path) -> dict:
+def read_checkpoint(path: PathLike) -> dict:
     """A checkpoint file as ``{"attrs", "particles", "t", "step", "neighbours"}`` (NumPy).
 
     Raises FileNotFoundError for a missing file and :class:`CheckpointError` (a ValueError),
@@ -223,7 +223,7 @@ def read_checkpoint(path) -> dict:
             raise CheckpointError(f"{path} is a damaged checkpoint: {exc}") from exc
 
 
-def load_checkpoint(path, sim: Simulation, *, chunk_steps: int | None = None) -> Resume:
+def load_checkpoint(path: PathLike, sim: Simulation, *, chunk_steps: int | None = None) -> Resume:
     """Read a checkpoint and fit it to ``sim`` (same scene, model and dtype).
 
     The neighbour list is rebuilt with the checkpoint's idx, reference positions, capacity and
@@ -297,7 +297,8 @@ def load_checkpoint(path, sim: Simulation, *, chunk_steps: int | None = None) ->
     )
 
 
-def restart(sim: Simulation, path, *, t_end: float | None = None, **run_kwargs) -> RunResult:
+def restart(sim: Simulation, path: PathLike, *, t_end: float | None = None,
+            **run_kwargs: Any) -> RunResult:
     """Continue the run checkpointed at ``path`` with ``sim`` (built like the original).
 
     t_end [s] defaults to the checkpointed run's; chunk_steps and snapshot_every default to
@@ -310,8 +311,13 @@ def restart(sim: Simulation, path, *, t_end: float | None = None, **run_kwargs) 
     every = float(a.get("snapshot_every", math.nan))
     run_kwargs.setdefault("chunk_steps", int(a["chunk_steps"]))
     run_kwargs.setdefault("snapshot_every", None if math.isnan(every) else every)
-    return sim.run(float(a["t_end"]) if t_end is None else t_end, restart_from=path,
-                   **run_kwargs)
+    t_end = float(a["t_end"]) if t_end is None else t_end
+    if float(ck["t"]) >= t_end * (1 - 1e-12):
+        raise ValueError(
+            f"{path}: the checkpointed run is already at t = {float(ck['t']):.6g} s >= t_end = "
+            f"{t_end:.6g} s; pass a larger t_end to extend it"
+        )
+    return sim.run(t_end, restart_from=path, **run_kwargs)
 
 
 class Checkpointer:
@@ -321,9 +327,9 @@ class Checkpointer:
     it stops on an exception or Ctrl-C; 0: after every chunk).
     """
 
-    def __init__(self, path, every: float | None, *, sim: Simulation, t_end: float,
+    def __init__(self, path: PathLike, every: float | None, *, sim: Simulation, t_end: float,
                  chunk_steps: int, snapshot_every: float | None, params: ModelParams,
-                 writer: RunWriter | None):
+                 writer: RunWriter | None) -> None:
         if every is not None and not every >= 0:
             raise ValueError(f"checkpoint_every = {every} must be >= 0 (seconds) or None")
         self.path = Path(path)
@@ -336,10 +342,11 @@ class Checkpointer:
         self._saved = True
         self._t_saved = _time.perf_counter()
 
-    def mark(self, state: SimState, nbrs, *, next_snapshot: float, cg_failures: int,
+    def mark(self, state: SimState, nbrs: Any, *, next_snapshot: float, cg_failures: int,
              reallocations: int, force: bool = False) -> bool:
         """Record an accepted chunk boundary; write a checkpoint if due (or ``force``)."""
         w = self.common["writer"]
+        again = self._last is not None and state is self._last["state"]
         self._last = dict(
             state=state, nbrs=nbrs, next_snapshot=next_snapshot, cg_failures=cg_failures,
             reallocations=reallocations, n_steps=None if w is None else w.n_steps,
@@ -347,7 +354,7 @@ class Checkpointer:
         )
         self._saved = False
         due = self.every is not None and _time.perf_counter() - self._t_saved >= self.every
-        if force or due:
+        if force or (due and not again):  # the same state again: left to finish()
             self._save("running")
             return True
         return False

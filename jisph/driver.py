@@ -122,6 +122,7 @@ class Simulation:
         self.nbrs = self.search.allocate(self.particles.r)
         self._check_free_surface()
         self._chunks: dict = {}
+        self._extra_capacity = 0
 
     def _check_free_surface(self) -> None:
         pr = ops.make_pairs(self.particles.r, self.nbrs.idx, self.h)
@@ -271,12 +272,16 @@ class Simulation:
                 new_state, new_nbrs, infos, pvals = chunk(state, nbrs, params)
                 if bool(new_nbrs.did_buffer_overflow):
                     reallocations += 1
-                    extra = max(4, int(0.25 * self.search.capacity(nbrs)))
-                    nbrs = self.search.fns.allocate(
-                        self.search._shift(state.particles.r), extra_capacity=extra
-                    )
                     if reallocations > 20:
-                        raise SimulationError("neighbour list keeps overflowing after 20 reallocations")
+                        raise SimulationError(
+                            "neighbour list keeps overflowing after 20 reallocations "
+                            f"(capacity {self.search.capacity(nbrs)})"
+                        )
+                    # spare slots accumulate, so the capacity grows geometrically
+                    self._extra_capacity += max(4, int(0.25 * self.search.capacity(nbrs)))
+                    nbrs = self.search.allocate(
+                        state.particles.r, extra_capacity=self._extra_capacity
+                    )
                     continue  # redo the chunk with the larger list
                 infos = jax.tree_util.tree_map(np.asarray, infos)
                 pvals = np.asarray(pvals)

@@ -27,6 +27,7 @@ What is differentiable, and what is not:
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -36,16 +37,74 @@ import numpy as np
 from jax import Array
 
 from jisph.model import ModelParams
+from jisph.scenes.builder import Scene
 from jisph.state import SimState
+from jisph.step import make_step
 
 __all__ = [
     "LossAux",
     "ProbeLoss",
+    "build_step",
     "central_difference",
     "make_probe_loss",
     "rollout",
     "step_times",
+    "translate_scene",
 ]
+
+
+def translate_scene(scene: Scene, offset: tuple[float, float]) -> Scene:
+    """The same scene moved rigidly by ``offset`` [m] (positions, domain and point probes).
+
+    The physics is translation invariant (gravity is uniform), so the probe histories agree
+    to round-off. Use it to keep every particle off the coordinate origin when
+    differentiating: a particle at exactly (0, 0) (the bottom-left wall corner of the tank
+    scenes) gets NaN cotangents from ``transforms/ds.py``, whose padding slots gather zero
+    vectors and take ``sqrt(0)`` (``|0 − r_i|`` for r_i = 0), and DS then leaks them into
+    its fluid neighbours. See tests/test_grad.py::test_grad_finite_at_origin.
+    """
+    off = np.asarray(offset, dtype=np.float64).reshape(2)
+    probes = tuple(
+        p if p.point is None else p._replace(point=tuple(float(v) for v in np.add(p.point, off)))
+        for p in scene.probes
+    )
+    return dataclasses.replace(
+        scene,
+        r=scene.r + off,
+        lower=tuple(float(v) for v in np.add(scene.lower, off)),
+        upper=tuple(float(v) for v in np.add(scene.upper, off)),
+        probes=probes,
+        config={**scene.config, "translated_by": [float(v) for v in off]},
+    )
+
+
+def build_step(
+    sim,
+    *,
+    probes: tuple[str, ...] | None = None,
+    t_end: float | None = None,
+    neighbour_update: Callable | None = None,
+) -> Callable:
+    """The pure step of a :class:`~jisph.driver.Simulation`, recording only ``probes``.
+
+    probes: names of the scene probes to record, in this order (None: all, as
+    ``sim.make_step``). A loss on one probe should record only that one: the others cost
+    work in every step (a kernel-interpolated probe is a P × N sum) and their derivatives
+    are computed even when unused. t_end, neighbour_update: see :func:`jisph.step.make_step`.
+    """
+    s = sim.scene
+    chosen = s.probes
+    if probes is not None:
+        by_name = {p.name: p for p in s.probes}
+        missing = [n for n in probes if n not in by_name]
+        if missing:
+            raise ValueError(f"probe(s) {missing} not in the scene's probes {list(by_name)}")
+        chosen = tuple(by_name[n] for n in probes)
+    return make_step(
+        model=sim.model, physics=s.physics, search=sim.search, kind=s.kind,
+        wall_of=s.wall_of, probes=chosen, t_end=t_end, dtype=sim.dtype,
+        neighbour_update=neighbour_update,
+    )
 
 
 def _scan_steps(step: Callable, state, nbrs, params, n: int, remat: bool):
@@ -141,7 +200,7 @@ class ProbeLoss(NamedTuple):
     times: np.ndarray
     target: np.ndarray
     weights: np.ndarray
-    probe_index: int
+    probe: str
 
 
 def make_probe_loss(
@@ -177,7 +236,6 @@ def make_probe_loss(
     names = [p.name for p in sim.scene.probes]
     if probe not in names:
         raise ValueError(f"probe = {probe!r} is not one of the scene's probes {names}")
-    k = names.index(probe)
     n_steps = int(n_steps)
     t0 = 0.0 if state is None else float(state.t)
     times = step_times(dt, n_steps, t0)
@@ -191,7 +249,7 @@ def make_probe_loss(
     if not np.any(w):
         raise ValueError(f"t_min = {t_min} s leaves no step in the window (t ≤ {times[-1]:.4g} s)")
     w = w / w.sum()
-    step = sim.make_step()
+    step = build_step(sim, probes=(probe,))
     state0 = sim.initial_state() if state is None else state
     nbrs0 = sim.nbrs if nbrs is None else nbrs
     dtype = sim.dtype
@@ -203,7 +261,7 @@ def make_probe_loss(
         _, nb, infos, pvals = rollout(
             step, state0, nbrs0, params, n_steps, checkpoint_every=checkpoint_every
         )
-        pr = pvals[:, k]
+        pr = pvals[:, 0]
         loss = jnp.sum(w_j * (pr - tgt_j) ** 2)
         aux = LossAux(
             probe=pr,
@@ -214,7 +272,7 @@ def make_probe_loss(
         )
         return loss, aux
 
-    return ProbeLoss(fn=fn, times=times, target=tgt, weights=w, probe_index=k)
+    return ProbeLoss(fn=fn, times=times, target=tgt, weights=w, probe=probe)
 
 
 def central_difference(

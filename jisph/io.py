@@ -3,7 +3,7 @@
 HDF5 layout (format ``jisph-run/1``)::
 
     /                     attrs: format, jisph_version, created, run_id, status, config (JSON),
-                          scene, model, dtype
+                          scene, model, dtype, probe_names (JSON list, the probe order)
     /probes/time          (T,) simulated time after each step [s]
     /probes/<name>        (T,) probe pressure [Pa]
     /diagnostics/<field>  (T,) per-step StepInfo fields (dt [s], cg_iters, cg_residual, ...)
@@ -17,7 +17,7 @@ Polyvertex grids, so ParaView opens them as a time series (open the ``.xdmf``, p
 "Xdmf3 Reader"). It is rewritten after every snapshot and only ever lists rows already
 flushed to the HDF5 file.
 
-Crash safety: the file is written in HDF5 SWMR mode (``libver="latest"``), so it is consistent
+Crash safety: the file is written in HDF5 SWMR mode (file format 1.10), so it is consistent
 on disk at every moment, and flushed after every chunk. ``/probes/time`` and
 ``/snapshots/time`` are extended last (after a flush) and act as commit markers: :func:`load`
 keeps only rows they cover. A killed run's file still carries the "open for writing" mark
@@ -31,12 +31,21 @@ import datetime as _dt
 import json
 import os
 import uuid
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import h5py
 import numpy as np
+from numpy.typing import ArrayLike, DTypeLike
+
+#: A file path.
+PathLike = str | os.PathLike
 
 FORMAT = "jisph-run/1"
+#: HDF5 file-format bounds: 1.10 is the oldest with SWMR, and HDF5 >= 1.10 (ParaView 5.6+)
+#: reads the files.
+_LIBVER = ("v110", "v110")
 _SNAP_FIELDS = ("r", "u", "p", "rho", "surface")
 _GROUPS = ("probes", "diagnostics", "snapshots", "particles")
 
@@ -77,12 +86,12 @@ class RunWriter:
     Raises OSError naming the path when it cannot be written.
     """
 
-    def __init__(self, path, *, attrs: dict, probe_names, info_fields, particles,
-                 xdmf: bool = True):
+    def __init__(self, path: PathLike, *, attrs: dict, probe_names: Sequence[str],
+                 info_fields: Sequence[str], particles: Any, xdmf: bool = True) -> None:
         path = Path(path)
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            f = h5py.File(path, "w", libver="latest")
+            f = h5py.File(path, "w", libver=_LIBVER)
         except OSError as exc:
             raise OSError(
                 f"cannot write the run file {path}: {exc} (the output directory must be a "
@@ -99,6 +108,7 @@ class RunWriter:
         for k, v in attrs.items():
             f.attrs[k] = _attr(v)
         self.probe_names = list(probe_names)
+        f.attrs["probe_names"] = json.dumps(self.probe_names)  # column order of append_steps
         g = f.create_group("probes")
         g.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(4096,))
         for name in self.probe_names:
@@ -128,7 +138,7 @@ class RunWriter:
         self.f.flush()
 
     @classmethod
-    def resume(cls, path, *, run_id: str, n_steps: int, n_snapshots: int,
+    def resume(cls, path: PathLike, *, run_id: str, n_steps: int, n_snapshots: int,
                xdmf: bool = True) -> RunWriter:
         """Reopen the run file of a checkpointed run to continue it.
 
@@ -152,14 +162,16 @@ class RunWriter:
                 f"{run_id!r}); pass out= to start a new run file"
             )
         try:
-            f = h5py.File(path, "r+", libver="latest")
+            f = h5py.File(path, "r+", libver=_LIBVER)
         except OSError:
             recover(path)
-            f = h5py.File(path, "r+", libver="latest")
+            f = h5py.File(path, "r+", libver=_LIBVER)
         self = cls.__new__(cls)
         self.f, self.path, self.run_id = f, path, run_id
         self.xdmf_path = path.with_suffix(".xdmf") if xdmf else None
-        self.probe_names = [k for k in f["probes"] if k != "time"]
+        names = f.attrs.get("probe_names")
+        self.probe_names = (json.loads(names) if isinstance(names, str)
+                            else [k for k in f["probes"] if k != "time"])
         for group, n in (("probes", n_steps), ("diagnostics", n_steps),
                          ("snapshots", n_snapshots)):
             for ds in f[group].values():
@@ -192,7 +204,7 @@ class RunWriter:
         """Committed snapshots (length of /snapshots/time)."""
         return int(self.f["snapshots/time"].shape[0])
 
-    def append_steps(self, time, probes: np.ndarray, info: dict) -> None:
+    def append_steps(self, time: ArrayLike, probes: np.ndarray, info: dict) -> None:
         """Per-step records: time (T,) [s], probes (T, P) [Pa], info field → (T,)."""
         for i, name in enumerate(self.probe_names):
             self._extend(self.f[f"probes/{name}"], probes[:, i])
@@ -202,7 +214,7 @@ class RunWriter:
         self._extend(self.f["probes/time"], time)  # commit marker, after the data
         self.f.flush()
 
-    def snapshot(self, t: float, step: int, particles) -> None:
+    def snapshot(self, t: float, step: int, particles: Any) -> None:
         """Append the particle fields at time t [s] (after ``step`` steps); refresh the XDMF."""
         s = self.f["snapshots"]
         self._extend(s["step"], [step])
@@ -229,7 +241,7 @@ class RunWriter:
         _atomic_write_text(self.xdmf_path, text)
         return self.xdmf_path
 
-    def set_attr(self, key: str, value) -> None:
+    def set_attr(self, key: str, value: Any) -> None:
         """Set a root attribute (written when the file is closed)."""
         self._attrs[key] = _attr(value)
 
@@ -238,7 +250,7 @@ class RunWriter:
         if not self.f.id.valid:
             return
         self.f.close()
-        with h5py.File(self.path, "r+", libver="latest") as f:
+        with h5py.File(self.path, "r+", libver=_LIBVER) as f:
             for k, v in self._attrs.items():
                 f.attrs[k] = v
             f.attrs["status"] = status
@@ -258,8 +270,8 @@ def _dtype_attrs(dtype) -> str:
 _SNAP_DTYPES = {"r": "f8", "u": "f8", "p": "f8", "rho": "f8", "surface": "u1"}
 
 
-def xdmf_text(h5_name: str, times, *, n: int, shapes: dict | None = None,
-              kind_dtype="i4") -> str:
+def xdmf_text(h5_name: str, times: ArrayLike, *, n: int, shapes: dict | None = None,
+              kind_dtype: DTypeLike = "i4") -> str:
     """XDMF 3 text for the snapshots of run file ``h5_name`` (a path relative to the XDMF file).
 
     times: snapshot times [s] (S,); n: particle count. One Polyvertex grid per snapshot,
@@ -321,7 +333,7 @@ def xdmf_text(h5_name: str, times, *, n: int, shapes: dict | None = None,
     )
 
 
-def write_xdmf(run_path, xdmf_path=None) -> Path:
+def write_xdmf(run_path: PathLike, xdmf_path: PathLike | None = None) -> Path:
     """(Re)write the XDMF sidecar of an existing run file; returns its path.
 
     xdmf_path defaults to the run file with suffix ``.xdmf``. Only committed snapshots are listed.
@@ -339,7 +351,7 @@ def write_xdmf(run_path, xdmf_path=None) -> Path:
     return xdmf_path
 
 
-def recover(path) -> Path:
+def recover(path: PathLike) -> Path:
     """Rewrite a run file left open by a killed writer as a normally closed file, in place.
 
     Keeps every dataset and attribute (the committed rows and any uncommitted tail; :func:`load`
@@ -347,7 +359,7 @@ def recover(path) -> Path:
     """
     path = Path(path)
     tmp = path.with_name(path.name + ".recover.tmp")
-    with _open_read(path) as src, h5py.File(tmp, "w", libver="latest") as dst:
+    with _open_read(path) as src, h5py.File(tmp, "w", libver=_LIBVER) as dst:
         for k, v in src.attrs.items():
             dst.attrs[k] = v
         for k in src:
@@ -380,7 +392,7 @@ def _read_run(f: h5py.File, path: Path) -> dict:
     return out
 
 
-def load(path) -> dict:
+def load(path: PathLike) -> dict:
     """Read a run file into a dict of NumPy arrays and attributes.
 
     Returns ``{"attrs", "config", "probes", "diagnostics", "snapshots", "particles"}``
@@ -441,7 +453,7 @@ CONFIG_KEYS: dict[str, tuple[type, ...]] = {
 }
 
 
-def load_config(path) -> dict:
+def load_config(path: PathLike) -> dict:
     """Read a JSON run configuration, e.g.
     ``{"scene": "hydrostatic", "model": "MODEL3", "dx": 0.01, "t_end": 1.0}``.
 

@@ -52,6 +52,7 @@ class Model:
     ds_direction: reference direction ê_ij, ``"pre_corrector"`` (default) or ``"velocity"``.
     laplacian: PPE Laplacian variant (SPEC §5.3); kappa its factor for ``"hl"``.
     beta: free surface where ρ* < beta·ρ0 (SPEC §6.1), in (0, 1).
+    surface_divr: also require ∇·r < surface_divr (in (0, 2]; None: density test alone).
     h_over_dx: smoothing length over spacing, in [1, 2].
     det_min: L_i falls back to I where det M_i < det_min (SPEC §5.4), in [0, 1).
     gc_safeguard: how GC treats near-singular M_i: ``"identity"`` (L = I) or ``"blend"``
@@ -71,6 +72,7 @@ class Model:
     laplacian: str = "hl"
     kappa: float = 0.5
     beta: float = 0.97
+    surface_divr: float | None = 1.5
     h_over_dx: float = 1.3
     det_min: float = 0.3
     gc_safeguard: str = "identity"
@@ -89,6 +91,8 @@ class Model:
         _check_range("kappa", self.kappa, 0.0, 2.0, lo_open=True)
         _check_range("beta", self.beta, 0.0, 1.0, lo_open=True, hi_open=True)
         _check_range("h_over_dx", self.h_over_dx, 1.0, 2.0)
+        if self.surface_divr is not None:
+            _check_range("surface_divr", self.surface_divr, 0.0, 2.0, lo_open=True)
         _check_range("det_min", self.det_min, 0.0, 1.0, hi_open=True)
         _check_range("courant", self.courant, 0.0, 1.0, lo_open=True)
         if self.ds and self.courant > 1.0 - self.alpha_ds:

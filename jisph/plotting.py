@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
 
 from jisph.state import Kind
+
+PathLike = str | os.PathLike
 
 
 def _plt():
@@ -23,7 +26,7 @@ def _title(run: dict) -> str:
     return f"{a.get('scene', '')} / {a.get('model', '')} / {a.get('dtype', '')}"
 
 
-def plot_probes(run_path, png_path) -> Path:
+def plot_probes(run_path: PathLike, png_path: PathLike) -> Path:
     """Probe pressure [Pa] against time [s] for every probe in a run file; returns the PNG path."""
     plt = _plt()
     from jisph.io import load
@@ -124,7 +127,8 @@ def _pressure_limits(run: dict, idx: list[int]) -> tuple[float, float]:
     return (float(lo), float(hi)) if hi > lo else (float(lo) - 0.5, float(lo) + 0.5)
 
 
-def plot_frames(run_path, out_dir=None, *, frames: int | None = None, dpi: int = 100) -> list[Path]:
+def plot_frames(run_path: PathLike, out_dir: PathLike | None = None, *,
+                frames: int | None = None, dpi: int = 100) -> list[Path]:
     """PNG scatter plots of the snapshots of a run file, particles coloured by pressure [Pa].
 
     frames: how many snapshots (spread evenly, first and last included; None: all).
@@ -156,8 +160,8 @@ def plot_frames(run_path, out_dir=None, *, frames: int | None = None, dpi: int =
     return paths
 
 
-def animate(run_path, gif_path=None, *, frames: int | None = None, fps: int = 5,
-            dpi: int = 80) -> Path:
+def animate(run_path: PathLike, gif_path: PathLike | None = None, *,
+            frames: int | None = None, fps: int = 5, dpi: int = 80) -> Path:
     """A GIF animation of the snapshots (matplotlib PillowWriter); returns its path.
 
     gif_path defaults to the run file with suffix ``.gif``; frames as in :func:`plot_frames`.

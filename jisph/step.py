@@ -84,14 +84,18 @@ def make_step(
     probes: tuple[Probe, ...] = (),
     t_end: float | None = None,
     dtype=jnp.float64,
+    neighbour_update: Callable | None = None,
 ) -> Callable:
     """Build ``step(state, nbrs, params) -> (state, nbrs, info, probe_values)``.
 
     kind: the particle kinds, fixed for the run (they decide what code is built);
     wall_of: for each dummy, its nearest wall particle (SPEC §6.2); probes: what to record;
     t_end: if given, the last step is shortened to land on it and later steps do nothing.
+    neighbour_update: ``(r, nbrs) -> nbrs`` used instead of ``search.update`` (r unshifted,
+    [m]); jisph.ensemble passes one that decides rebuild-or-not once for a vmapped batch.
     """
     kind = np.asarray(kind)
+    update_nbrs = search.update if neighbour_update is None else neighbour_update
     h = model.h_over_dx * physics.dx
     rho0 = physics.rho0
     dx = physics.dx
@@ -175,7 +179,7 @@ def make_step(
             dt = dt_nominal
 
         # 0–1: neighbours and ECS ingredients at level n
-        nbrs = search.update(pn.r, nbrs)
+        nbrs = update_nbrs(pn.r, nbrs)
         pr_n = ops.make_pairs(pn.r, nbrs.idx, h)
         rho_n = ops.summation_density(pr_n, pn.m, h)
         e = (rho_n - rho0) / rho0
@@ -191,10 +195,15 @@ def make_step(
         r_star = jnp.where(fluid[:, None], pn.r + dt * u_star, pn.r)
 
         # 3: neighbours, density and free surface at r*
-        nbrs = search.update(r_star, nbrs)
+        nbrs = update_nbrs(r_star, nbrs)
         pr = ops.make_pairs(r_star, nbrs.idx, h)
         rho_s = ops.summation_density(pr, pn.m, h)
         surface = ppe.free_surface(rho_s, kind_j, params.beta, rho0)
+        if model.surface_divr is not None:
+            # second criterion (SPEC §6.1): a full support has ∇·r = 2; requiring ∇·r below
+            # the threshold too stops second-layer particles from flickering onto the surface
+            divr = -jnp.sum(ops.gather(pn.m / rho0, pr.j) * pr.f * pr.r**2, axis=1)
+            surface = surface & (divr < model.surface_divr)
         unknown = ppe_j & ~surface
 
         # 4: PPE for p^{n+1}

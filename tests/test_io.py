@@ -133,6 +133,28 @@ def test_xdmf_refreshed_after_every_snapshot(tmp_path):
     assert out["attrs"]["status"] == "complete"
 
 
+def test_writer_resume_keeps_probe_order_and_cuts_tail(tmp_path):
+    path = tmp_path / "r.h5"
+    w = jio.RunWriter(path, attrs={}, probe_names=["z", "a"], info_fields=["dt"],
+                      particles=_P(4))
+    for k in range(3):
+        w.append_steps([0.1 * (k + 1)], np.array([[10.0 + k, 20.0 + k]]), {"dt": [0.1]})
+    w.snapshot(0.3, 3, _P(4, 1.0))
+    run_id = w.run_id
+    w.close("error")
+    w = jio.RunWriter.resume(path, run_id=run_id, n_steps=2, n_snapshots=0)
+    w.append_steps([0.3], np.array([[12.5, 22.5]]), {"dt": [0.1]})
+    w.close()
+    out = jio.load(path)
+    assert np.array_equal(out["probes"]["z"], [10.0, 11.0, 12.5])
+    assert np.array_equal(out["probes"]["a"], [20.0, 21.0, 22.5])
+    assert np.array_equal(out["probes"]["time"], [0.1, 0.2, 0.3])
+    assert len(out["snapshots"]["time"]) == 0 and out["attrs"]["status"] == "complete"
+    assert _check_xdmf(path.with_suffix(".xdmf")) == 0
+    with pytest.raises(ValueError, match="belongs to another run"):
+        jio.RunWriter.resume(path, run_id="x", n_steps=0, n_snapshots=0)
+
+
 # ------------------------------------------------------------------------------- load
 
 

@@ -38,12 +38,15 @@ def g_d(t, amplifying: bool, g: float = G):
 
 
 def zero_crossing() -> float:
-    """First t at which amplifying g_d reaches 0 (≈ 1.2216 s): gravity reverses there."""
+    """First t at which the amplifying g_d actually reaches 0: 1.2289 s (the next trough after
+    the envelope δ exp(ψπt/T) passes 1)."""
     ts = np.linspace(0, 2, 2_000_001)
     return float(ts[np.argmax(g_d(ts, True) <= 0)])
 
 
-T_REVERSAL = 1.2216  # s, see zero_crossing()
+#: t at which the oscillation's envelope reaches g, ln(1/δ) T/(ψπ) = 1.2216 s: from here on
+#: g_d can reverse (it first does at zero_crossing() = 1.2289 s), so runs must end before.
+T_REVERSAL = math.log(1 / DELTA) * T_PERIOD / (PSI * math.pi)
 
 
 def build(
@@ -96,7 +99,11 @@ def build(
     def theory(t):
         return rho0 * g_d(np.asarray(t), amplifying) * depth
 
-    t_limit = (T_REVERSAL, "gravity reverses (g_d = 0) at t = 1.2216 s in the amplifying case; "
-               "the hydrostatic theory and the free surface lose meaning there") if amplifying else None
+    why = (
+        "in the amplifying case the oscillation of g_d reaches g at t = 1.2216 s and gravity "
+        "reverses (g_d < 0 from 1.229 s): the water would leave the tank bottom, the theory "
+        "p = ρ0 g_d (H − y) loses meaning"
+    )
+    t_limit = (T_REVERSAL, why) if amplifying else None
     return Scene(**{**scene.__dict__, "theory": {"wall": theory, "interp": theory},
                     "t_limit": t_limit})

@@ -1,0 +1,155 @@
+"""Driver: bad input, NaN guard, neighbour overflow recovery, CLI (issue 2 items 4, 9, 10)."""
+
+import subprocess
+import sys
+
+import h5py
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jisph
+from jisph.cli import main
+from jisph.scenes import SceneBuilder, hydrostatic, oscillating_gravity
+
+
+def small(model=jisph.MODEL1, **kw):
+    return hydrostatic.build(model=model, dx=0.02, width=0.2, **kw)
+
+
+@pytest.mark.parametrize(
+    "call, words",
+    [
+        (lambda: hydrostatic.build(model=jisph.MODEL1, dx=0.0), "dx"),
+        (lambda: hydrostatic.build(model=jisph.MODEL1, dx=-0.01), "dx"),
+        (lambda: jisph.Model(h_over_dx=2.5), "h_over_dx"),
+        (lambda: jisph.Model(h_over_dx=0.9), "[1.0, 2.0]"),
+        (lambda: SceneBuilder(dx=0.01, h_over_dx=2.1), "h_over_dx"),
+        (lambda: jisph.get_model("MODEL9"), "MODEL1"),
+        (lambda: jisph.get_scene("nosuch"), "hydrostatic"),
+        (lambda: jisph.get_model("MODEL1", alpha=0.5), "unknown model option"),
+        (lambda: jisph.Model(alpha_ds=1.2), "alpha_ds"),
+        (lambda: jisph.Model(ds=True, alpha_ds=0.95, courant=0.1), "courant"),
+        (lambda: jisph.Model(laplacian="fancy"), "hl, hl_kernel, shao_lo"),
+        (lambda: oscillating_gravity.build(model=jisph.MODEL1, case="CASE7"), "CASE1"),
+    ],
+)
+def test_bad_input_named(call, words):
+    with pytest.raises(ValueError, match=None) as exc:
+        call()
+    assert words in str(exc.value)
+
+
+def test_bad_run_arguments():
+    sim = jisph.Simulation(small(), jisph.MODEL1)
+    with pytest.raises(ValueError, match="t_end"):
+        sim.run(0.0, progress=False)
+    with pytest.raises(ValueError, match="t_end"):
+        sim.run(-1.0, progress=False)
+    with pytest.raises(ValueError, match="dtype"):
+        jisph.Simulation(small(), jisph.MODEL1, dtype="float16")
+    with pytest.raises(ValueError, match="h_over_dx"):
+        jisph.Simulation(small(), jisph.MODEL1.replace(h_over_dx=1.5))
+
+
+def test_fluid_outside_tank():
+    b = SceneBuilder(dx=0.01).add_tank(width=0.2, height=0.15)
+    b.add_fluid((0.01, 0.01), (0.25, 0.1))
+    with pytest.raises(ValueError, match="outside the tank"):
+        b.build()
+    b = SceneBuilder(dx=0.01).add_tank(width=0.2, height=0.15)
+    b.add_fluid((0.004, 0.01), (0.1, 0.1))
+    with pytest.raises(ValueError, match="walls"):
+        b.build()
+
+
+def test_no_free_surface_refused():
+    b = SceneBuilder(dx=0.01).add_tank(width=0.1, height=0.1, closed=True)
+    b.add_fluid((0.01, 0.01), (0.09, 0.09)).set_gravity(9.81)
+    scene = b.build()
+    with pytest.raises(ValueError, match="no free surface"):
+        jisph.Simulation(scene, jisph.MODEL1)
+
+
+def test_amplifying_gravity_refused_past_reversal():
+    scene = oscillating_gravity.build(model=jisph.MODEL1, case="CASE1", dx=0.02, width=0.2)
+    sim = jisph.Simulation(scene, jisph.MODEL1)
+    with pytest.raises(ValueError, match="1.2216"):
+        sim.run(1.25, progress=False)
+    assert oscillating_gravity.T_REVERSAL == pytest.approx(1.2216, abs=1e-4)
+    assert 1.2216 < oscillating_gravity.zero_crossing() < 1.23
+
+
+def test_nan_guard_reports_step_and_time_and_keeps_file(tmp_path):
+    def gravity(t):  # turns NaN at t > 0.01 s
+        return jnp.stack([jnp.zeros_like(t), jnp.where(t > 0.01, jnp.nan, -9.81)])
+
+    b = SceneBuilder(dx=0.02, name="nan").add_tank(width=0.2, height=0.12)
+    b.add_fluid((0.02, 0.02), (0.18, 0.08)).set_gravity(gravity).set_time_step(dt=2e-3)
+    b.probe_point("mid", (0.1, 0.04))
+    sim = jisph.Simulation(b.build(), jisph.MODEL1)
+    out = tmp_path / "run.h5"
+    with pytest.raises(jisph.SimulationError, match=r"step 7, t = 0.014"):
+        sim.run(0.1, out=out, progress=False, chunk_steps=4)
+    run = jisph.io.load(out)
+    assert run["attrs"]["status"] == "error"
+    assert len(run["probes"]["time"]) == 6  # steps 1..6 kept, all finite
+    assert np.all(np.isfinite(run["probes"]["mid"]))
+
+
+def test_overflow_is_recovered_and_matches_ample_capacity():
+    scene = hydrostatic.build(model=jisph.MODEL1, dx=0.02, width=0.2, jitter=0.2, seed=3)
+    ample = jisph.Simulation(scene, jisph.MODEL1, capacity_multiplier=1.5)
+    tight = jisph.Simulation(scene, jisph.MODEL1, capacity_multiplier=0.7)
+    assert bool(tight.nbrs.did_buffer_overflow)  # deliberately too small
+    r1 = ample.run(0.02, progress=False, chunk_steps=5)
+    r2 = tight.run(0.02, progress=False, chunk_steps=5)
+    assert r2.reallocations >= 1 and r1.reallocations == 0
+    np.testing.assert_allclose(
+        np.asarray(r2.state.particles.r), np.asarray(r1.state.particles.r), rtol=0, atol=1e-12
+    )
+    np.testing.assert_allclose(r2.probes["bottom"], r1.probes["bottom"], rtol=1e-9)
+
+
+def test_particle_leaving_domain_is_reported():
+    b = SceneBuilder(dx=0.02, name="jet").add_tank(width=0.2, height=0.1)
+    b.add_fluid((0.02, 0.02), (0.18, 0.06), velocity=lambda r: np.tile([0.0, 30.0], (len(r), 1)))
+    b.set_gravity(9.81).set_time_step(dt=2e-3)
+    sim = jisph.Simulation(b.build(), jisph.MODEL1)
+    with pytest.raises(jisph.neighbours.DomainError, match="outside the neighbour-search box"):
+        sim.run(0.2, progress=False, chunk_steps=5)
+
+
+def test_cli_help_lists_scenes_and_models():
+    out = subprocess.run(
+        [sys.executable, "-m", "jisph.cli", "--help"], capture_output=True, text=True, check=True
+    ).stdout
+    for word in ("hydrostatic", "oscillating-gravity", "MODEL1", "MODEL4", "run"):
+        assert word in out
+
+
+def test_cli_run_writes_outputs(tmp_path, capsys):
+    rc = main(["run", "hydrostatic", "--dx", "0.02", "--width", "0.2", "--t-end", "0.01",
+               "--out", str(tmp_path), "--quiet"])
+    assert rc == 0
+    assert (tmp_path / "run.h5").exists() and (tmp_path / "probes.png").exists()
+    text = capsys.readouterr().out
+    assert "steps/s" in text and "CG iterations" in text
+    with h5py.File(tmp_path / "run.h5") as f:
+        assert f.attrs["jisph_version"] == jisph.__version__
+        assert "config" in f.attrs and f.attrs["status"] == "complete"
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["run", "nosuch"], "nosuch"),
+        (["run", "hydrostatic", "--model", "MODEL9"], "MODEL9"),
+        (["run", "hydrostatic", "--dx", "-1"], "dx"),
+        (["run", "hydrostatic", "--dx", "0.02", "--t-end", "0"], "t_end"),
+    ],
+)
+def test_cli_errors(args, words, capsys, tmp_path):
+    rc = main([*args, "--out", str(tmp_path), "--quiet"])
+    assert rc == 2
+    assert words in capsys.readouterr().err
