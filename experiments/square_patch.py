@@ -37,7 +37,10 @@ import jax
 import numpy as np
 
 #: tω at which the runs are cut into segments (snapshots and tip-radius checks land there)
-CHECKPOINTS = (0.5, 1.0, 1.5, 2.0, 3.0, 4.0)
+CHECKPOINTS = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0, 2.5, 3.0, 3.5, 4.0)
+#: a segment that needs more than this many times its nominal step count (Δt = dt_max) is a
+#: blow-up in progress (Δt = C_u dx/max|u| collapses as one particle runs away): stop there
+COLLAPSE_FACTOR = 10.0
 SNAPSHOT_T_OMEGA = (0.0, 1.0, 2.0)
 
 
@@ -71,8 +74,13 @@ def min_pair_distance(r: np.ndarray, chunk: int = 256) -> float:
 
 
 def run_one(model, l_over_dx: int, t_omega_end: float, t_omega_acc: float, out: Path, *,
-            dtype: str, omega: float = 1.0, side: float = 1.0) -> dict:
-    """Run one model at one resolution in segments; returns histories, snapshots and metrics."""
+            dtype: str, omega: float = 1.0, side: float = 1.0,
+            collapse_factor: float = COLLAPSE_FACTOR) -> dict:
+    """Run one model at one resolution in segments; returns histories, snapshots and metrics.
+
+    A run stops at the first SimulationError (non-finite state), DomainError (a particle
+    thrown out of the neighbour box) or time-step collapse (see COLLAPSE_FACTOR).
+    """
     from jisph import Simulation, SimulationError
     from jisph.driver import CGWarning
     from jisph.io import load
@@ -97,6 +105,7 @@ def run_one(model, l_over_dx: int, t_omega_end: float, t_omega_acc: float, out: 
     steps = 0
     cg_failures = 0
     t0 = time.perf_counter()
+    dt_cap = scene.physics.dt if scene.physics.dt is not None else scene.physics.dt_max
     for k, tw in enumerate(stops):
         path = out / "runs" / f"{model.name}_L{l_over_dx}_seg{k}.h5"
         try:
@@ -122,6 +131,12 @@ def run_one(model, l_over_dx: int, t_omega_end: float, t_omega_acc: float, out: 
         steps += res.steps
         cg_failures += res.cg_failures
         state = res.state
+        nominal = (tw - reached) / omega / dt_cap
+        if res.steps > collapse_factor * nominal:
+            vmax = float(np.max(res.info["max_speed"]))
+            failure = (f"time step collapsed: {res.steps} steps for tω {reached:g}–{tw:g} "
+                       f"(nominal {nominal:.0f}), max speed {vmax:.3g} m/s")
+            break  # ``reached`` stays at the last clean checkpoint
         reached = tw
         r = np.asarray(state.particles.r)
         radius[tw] = float(np.max(np.linalg.norm(r, axis=1)))

@@ -62,6 +62,14 @@ def _parser() -> argparse.ArgumentParser:
                     help="directory of the frames (default <run>_frames beside the run file)")
     pl.add_argument("--gif", action="store_true",
                     help="also write <run>.gif, an animation of the same frames")
+    rp = sub.add_parser("reproduce", help="reproduce a paper result: table1 (SPEC §9.1)")
+    rp.add_argument("what", choices=["table1"])
+    rp.add_argument("--dx", type=float, default=0.005, help="spacing [m] (default 0.005)")
+    rp.add_argument("--t-end", type=float, default=1.0, help="end time [s] (default 1.0)")
+    rp.add_argument("--models", default="MODEL1,MODEL2,MODEL3,MODEL4")
+    rp.add_argument("--cases", default="CASE1,CASE2,CASE3,CASE4")
+    rp.add_argument("--dtype", default="float64", choices=["float32", "float64"])
+    rp.add_argument("--out", default="out/table1", help="output directory")
     return p
 
 
@@ -143,6 +151,17 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "run":
             return _run(args)
+        if args.command == "reproduce":
+            import jax
+
+            if args.dtype == "float64":
+                jax.config.update("jax_enable_x64", True)
+            from jisph.table1 import reproduce
+
+            reproduce(Path(args.out), dx=args.dx, t_end=args.t_end,
+                      models=args.models.split(","), cases=args.cases.split(","),
+                      dtype=args.dtype)
+            return 0
         if args.command == "plot":
             from jisph.plotting import animate, plot_frames, plot_probes
 

@@ -103,7 +103,10 @@ class Simulation:
         self.h = model.h_over_dx * dx
         skin = default_skin(self.h) if skin is None else skin
         self.search = NeighbourSearch(
-            cutoff=2.0 * self.h, skin=skin, lower=scene.lower, upper=scene.upper,
+            cutoff=2.0 * self.h,
+            skin=skin,
+            lower=scene.lower,
+            upper=scene.upper,
             capacity_multiplier=capacity_multiplier,
         )
         rho0 = scene.physics.rho0
@@ -145,8 +148,14 @@ class Simulation:
     def make_step(self, t_end: float | None = None):
         s = self.scene
         return make_step(
-            model=self.model, physics=s.physics, search=self.search, kind=s.kind,
-            wall_of=s.wall_of, probes=s.probes, t_end=t_end, dtype=self.dtype,
+            model=self.model,
+            physics=s.physics,
+            search=self.search,
+            kind=s.kind,
+            wall_of=s.wall_of,
+            probes=s.probes,
+            t_end=t_end,
+            dtype=self.dtype,
         )
 
     def chunk_fn(self, t_end: float, n_steps: int):
@@ -241,8 +250,12 @@ class Simulation:
         if progress:
             from tqdm.auto import tqdm
 
-            bar = tqdm(total=float(t_end), unit="s", desc=self.scene.name,
-                       bar_format="{l_bar}{bar}| {n:.4f}/{total:.4f} s [{elapsed}<{remaining}{postfix}]")
+            bar = tqdm(
+                total=float(t_end),
+                unit="s",
+                desc=self.scene.name,
+                bar_format="{l_bar}{bar}| {n:.4f}/{total:.4f} s [{elapsed}<{remaining}{postfix}]",
+            )
         times, probe_rows, info_rows = [], [], []
         cg_failures = 0
         reallocations = 0
@@ -257,16 +270,32 @@ class Simulation:
                 next_snap = snapshot_every if snapshot_every is not None else np.inf
             if resume is not None:
                 cg_failures, reallocations = resume.cg_failures, resume.reallocations
-                next_snap = (resume.next_snapshot if resumed_writer
-                             else float(state.t) + (snapshot_every or np.inf))
+                next_snap = (
+                    resume.next_snapshot
+                    if resumed_writer
+                    else float(state.t) + (snapshot_every or np.inf)
+                )
             if checkpoint is not None:
                 from jisph.checkpoint import Checkpointer
 
-                ckpt = Checkpointer(checkpoint, checkpoint_every, sim=self, t_end=t_end,
-                                    chunk_steps=chunk_steps, snapshot_every=snapshot_every,
-                                    params=params, writer=writer)
-                ckpt.mark(state, nbrs, next_snapshot=next_snap, cg_failures=cg_failures,
-                          reallocations=reallocations, force=True)
+                ckpt = Checkpointer(
+                    checkpoint,
+                    checkpoint_every,
+                    sim=self,
+                    t_end=t_end,
+                    chunk_steps=chunk_steps,
+                    snapshot_every=snapshot_every,
+                    params=params,
+                    writer=writer,
+                )
+                ckpt.mark(
+                    state,
+                    nbrs,
+                    next_snapshot=next_snap,
+                    cg_failures=cg_failures,
+                    reallocations=reallocations,
+                    force=True,
+                )
             while float(state.t) < t_end * (1 - 1e-12):
                 chunk = self.chunk_fn(t_end, chunk_steps)
                 new_state, new_nbrs, infos, pvals = chunk(state, nbrs, params)
@@ -306,10 +335,13 @@ class Simulation:
                     k = int(np.argmax(failed))
                     msg = (
                         f"PCG missed tol at step {step0 + k + 1}, t = {float(infos.t[k]):.6g} s: "
-                        f"{int(infos.cg_iters[k])} iterations, residual {float(infos.cg_residual[k]):.3g}"
+                        f"{int(infos.cg_iters[k])} iterations, "
+                        f"residual {float(infos.cg_residual[k]):.3g}"
                     )
                     if on_cg_failure == "raise":
-                        self._record(writer, times, probe_rows, info_rows, infos, pvals, active, None)
+                        self._record(
+                            writer, times, probe_rows, info_rows, infos, pvals, active, None
+                        )
                         raise SimulationError(msg)
                     warnings.warn(msg, CGWarning, stacklevel=2)
                 self._record(writer, times, probe_rows, info_rows, infos, pvals, active, None)
@@ -323,18 +355,29 @@ class Simulation:
                     el = _time.perf_counter() - t0
                     bar.n = min(t_now, t_end)
                     bar.set_postfix_str(
-                        f"{steps_done / el:.1f} steps/s, CG {np.mean(infos.cg_iters[active]):.0f} it"
+                        f"{steps_done / el:.1f} steps/s, "
+                        f"CG {np.mean(infos.cg_iters[active]):.0f} it"
                     )
                 if ckpt is not None:
-                    ckpt.mark(state, nbrs, next_snapshot=next_snap, cg_failures=cg_failures,
-                              reallocations=reallocations)
+                    ckpt.mark(
+                        state,
+                        nbrs,
+                        next_snapshot=next_snap,
+                        cg_failures=cg_failures,
+                        reallocations=reallocations,
+                    )
             if writer is not None:
                 last = writer.f["snapshots/step"]
                 if last.shape[0] == 0 or int(last[-1]) != int(state.step):
                     writer.snapshot(float(state.t), int(state.step), state.particles)
             if ckpt is not None:
-                ckpt.mark(state, nbrs, next_snapshot=next_snap, cg_failures=cg_failures,
-                          reallocations=reallocations)
+                ckpt.mark(
+                    state,
+                    nbrs,
+                    next_snapshot=next_snap,
+                    cg_failures=cg_failures,
+                    reallocations=reallocations,
+                )
             status = "complete"
         finally:
             if bar is not None:
@@ -347,14 +390,23 @@ class Simulation:
                 ckpt.finish(status)
         self.nbrs = nbrs
         wall = _time.perf_counter() - t0
-        info = {k: np.concatenate([r[k] for r in info_rows]) if info_rows else np.zeros(0)
-                for k in StepInfo._fields}
-        probes = {n_: np.concatenate([r[:, i] for r in probe_rows]) if probe_rows else np.zeros(0)
-                  for i, n_ in enumerate(names)}
+        info = {
+            k: np.concatenate([r[k] for r in info_rows]) if info_rows else np.zeros(0)
+            for k in StepInfo._fields
+        }
+        probes = {
+            n_: np.concatenate([r[:, i] for r in probe_rows]) if probe_rows else np.zeros(0)
+            for i, n_ in enumerate(names)
+        }
         return RunResult(
-            time=np.concatenate(times) if times else np.zeros(0), probes=probes, info=info,
-            state=state, wall_seconds=wall, steps=steps_done,
-            path=None if out is None else str(out), cg_failures=cg_failures,
+            time=np.concatenate(times) if times else np.zeros(0),
+            probes=probes,
+            info=info,
+            state=state,
+            wall_seconds=wall,
+            steps=steps_done,
+            path=None if out is None else str(out),
+            cg_failures=cg_failures,
             reallocations=reallocations,
         )
 
@@ -381,8 +433,13 @@ class Simulation:
             "dtype": self.dtype_name,
             "t_end": t_end,
             "physics": {
-                "dx": ph.dx, "rho0": ph.rho0, "nu": ph.nu, "dt": ph.dt, "dt_max": ph.dt_max,
-                "cg_tol": ph.cg_tol, "cg_maxiter": ph.cg_maxiter,
+                "dx": ph.dx,
+                "rho0": ph.rho0,
+                "nu": ph.nu,
+                "dt": ph.dt,
+                "dt_max": ph.dt_max,
+                "cg_tol": ph.cg_tol,
+                "cg_maxiter": ph.cg_maxiter,
                 "gravity": s.config.get("gravity"),
             },
             "h": self.h,

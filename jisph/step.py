@@ -69,7 +69,6 @@ class Probe(NamedTuple):
     point: tuple[float, float] | None = None
 
 
-
 def _default_tol(dtype) -> float:
     return 1e-8 if jnp.dtype(dtype) == jnp.float64 else 1e-6
 
@@ -246,9 +245,7 @@ def make_step(
             dry = boundary & ~unknown[wall_of_j]
             p_cont = ppe.dry_wall_pressure(pn.p, r_star, pr.w, pr.j, fluid, dry, g, rho0)
             offset = jnp.where(dry, p_cont, offset)
-        p_new, info = ppe.solve(
-            system, source, offset, pn.p, tol=tol, maxiter=physics.cg_maxiter
-        )
+        p_new, info = ppe.solve(system, source, offset, pn.p, tol=tol, maxiter=physics.cg_maxiter)
         if model.clamp_negative:
             p_new = jnp.maximum(p_new, 0.0)
 

@@ -9,7 +9,9 @@ from jisph.neighbours import NeighbourSearch
 from jisph.scenes.builder import lattice
 
 
-def cloud(n: int = 24, dx: float = 0.01, h_over_dx: float = 1.3, jitter: float = 0.0, seed: int = 0):
+def cloud(
+    n: int = 24, dx: float = 0.01, h_over_dx: float = 1.3, jitter: float = 0.0, seed: int = 0
+):
     """An n × n lattice on [0, (n−1)dx]², optionally jittered by ±jitter·dx per axis.
 
     Returns (r, pairs, m, interior mask, h); interior = farther than 4h + jitter from the edge,

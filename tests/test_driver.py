@@ -129,8 +129,21 @@ def test_cli_help_lists_scenes_and_models():
 
 
 def test_cli_run_writes_outputs(tmp_path, capsys):
-    rc = main(["run", "hydrostatic", "--dx", "0.02", "--width", "0.2", "--t-end", "0.01",
-               "--out", str(tmp_path), "--quiet"])
+    rc = main(
+        [
+            "run",
+            "hydrostatic",
+            "--dx",
+            "0.02",
+            "--width",
+            "0.2",
+            "--t-end",
+            "0.01",
+            "--out",
+            str(tmp_path),
+            "--quiet",
+        ]
+    )
     assert rc == 0
     assert (tmp_path / "run.h5").exists() and (tmp_path / "probes.png").exists()
     text = capsys.readouterr().out

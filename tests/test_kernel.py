@@ -25,8 +25,12 @@ def test_derivatives_match_finite_differences(q):
     assert float(kernel.dw(jnp.asarray(r), h)) == pytest.approx(dw_fd, rel=1e-7)
     dw = lambda x: float(kernel.dw(jnp.asarray(x), h))  # noqa: E731
     d2_fd = (dw(r + eps) - dw(r - eps)) / (2 * eps)
-    assert float(kernel.d2w(jnp.asarray(r), h)) == pytest.approx(d2_fd, rel=1e-6, abs=1e-6 * abs(d2_fd) + 1e-3)
-    assert float(kernel.f(jnp.asarray(r), h)) == pytest.approx(float(kernel.dw(jnp.asarray(r), h)) / r, rel=1e-12)
+    assert float(kernel.d2w(jnp.asarray(r), h)) == pytest.approx(
+        d2_fd, rel=1e-6, abs=1e-6 * abs(d2_fd) + 1e-3
+    )
+    assert float(kernel.f(jnp.asarray(r), h)) == pytest.approx(
+        float(kernel.dw(jnp.asarray(r), h)) / r, rel=1e-12
+    )
 
 
 def test_compact_support_and_values():

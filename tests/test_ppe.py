@@ -81,7 +81,9 @@ def manufactured(n: int, kappa: float):
     pr = ops.make_pairs(rj, search.allocate(rj).idx, h)
     rho0 = 1.0
     m = jnp.full(len(r), rho0 * dx * dx / lattice_sum(H_OVER_DX))
-    a = ops.laplacian_weights(pr, "hl", m=m, rho=jnp.full(len(r), rho0), rho0=rho0, kappa=kappa, h=h)
+    a = ops.laplacian_weights(
+        pr, "hl", m=m, rho=jnp.full(len(r), rho0), rho0=rho0, kappa=kappa, h=h
+    )
     bnd = jnp.asarray(boundary)
     bj = ops.gather(bnd, pr.j)
     a = jnp.where(bnd[:, None] & bj, 0.0, a)
@@ -90,8 +92,12 @@ def manufactured(n: int, kappa: float):
     source = -ops.density_rate(pr, grad, m, pw) / rho0
     unknown = ~dirichlet & ~dummy
     system = ppe.System(
-        a=a, j=pr.j, unknown=jnp.asarray(unknown), group=jnp.asarray(group),
-        dummy=jnp.asarray(dummy), lump=True,
+        a=a,
+        j=pr.j,
+        unknown=jnp.asarray(unknown),
+        group=jnp.asarray(group),
+        dummy=jnp.asarray(dummy),
+        lump=True,
     )
     pe = exact(r)
     offset = np.where(dummy, pe - pe[group], 0.0) + np.where(dirichlet, pe, 0.0)

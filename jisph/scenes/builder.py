@@ -80,7 +80,8 @@ class Scene:
     def summary(self) -> str:
         return (
             f"{self.name}: {self.n} particles ({self.count(Kind.FLUID)} fluid, "
-            f"{self.count(Kind.WALL)} wall, {self.count(Kind.DUMMY)} dummy), dx = {self.physics.dx} m"
+            f"{self.count(Kind.WALL)} wall, {self.count(Kind.DUMMY)} dummy), "
+            f"dx = {self.physics.dx} m"
         )
 
 
@@ -140,8 +141,12 @@ class SceneBuilder:
             raise ValueError(f"velocity(r) must return shape {r.shape}, got {u.shape}")
         self._blocks.append(_Block(r=r, kind=Kind.FLUID, u=u))
         self.config.setdefault("fluid", []).append(
-            {"lower": list(map(float, lower)), "upper": list(map(float, upper)),
-             "jitter": jitter, "seed": seed}
+            {
+                "lower": list(map(float, lower)),
+                "upper": list(map(float, upper)),
+                "jitter": jitter,
+                "seed": seed,
+            }
         )
         return self
 
@@ -162,20 +167,27 @@ class SceneBuilder:
         if closed:
             inside &= pts[:, 1] < y1 - eps
         pts = pts[~inside]
-        on_wall = (
-            (np.abs(pts[:, 0] - x0) < eps) | (np.abs(pts[:, 0] - x1) < eps)
-        ) & (pts[:, 1] > y0 - eps)
+        on_wall = ((np.abs(pts[:, 0] - x0) < eps) | (np.abs(pts[:, 0] - x1) < eps)) & (
+            pts[:, 1] > y0 - eps
+        )
         on_wall |= (np.abs(pts[:, 1] - y0) < eps) & (pts[:, 0] > x0 - eps) & (pts[:, 0] < x1 + eps)
         if closed:
-            on_wall |= (np.abs(pts[:, 1] - y1) < eps) & (pts[:, 0] > x0 - eps) & (pts[:, 0] < x1 + eps)
+            on_wall |= (
+                (np.abs(pts[:, 1] - y1) < eps) & (pts[:, 0] > x0 - eps) & (pts[:, 0] < x1 + eps)
+            )
             on_wall &= pts[:, 1] < y1 + eps
         wall = pts[on_wall]
         self._blocks.append(_Block(r=wall, kind=Kind.WALL, u=np.zeros_like(wall)))
         dum = pts[~on_wall]
         self._blocks.append(_Block(r=dum, kind=Kind.DUMMY, u=np.zeros_like(dum)))
         self._tank = (x0, y0, x1, y1, closed)
-        self.config["tank"] = {"x0": x0, "y0": y0, "width": width, "height": height,
-                               "closed": closed}
+        self.config["tank"] = {
+            "x0": x0,
+            "y0": y0,
+            "width": width,
+            "height": height,
+            "closed": closed,
+        }
         return self
 
     def set_gravity(self, gravity: Callable | float | None) -> SceneBuilder:
@@ -278,12 +290,25 @@ class SceneBuilder:
         lo = r.min(axis=0) - np.array(self._domain_pad[0::2])
         hi = r.max(axis=0) + np.array(self._domain_pad[1::2])
         physics = Physics(
-            dx=dx, rho0=self.rho0, nu=self._nu, gravity=self._gravity, dt=self._dt,
+            dx=dx,
+            rho0=self.rho0,
+            nu=self._nu,
+            gravity=self._gravity,
+            dt=self._dt,
             dt_max=self._dt_max,
         )
         return Scene(
-            name=self.name, r=r, u=u, p=p, kind=kind, wall_of=wall_of, physics=physics,
-            probes=tuple(probes), lower=tuple(lo), upper=tuple(hi), h_over_dx=self.h_over_dx,
+            name=self.name,
+            r=r,
+            u=u,
+            p=p,
+            kind=kind,
+            wall_of=wall_of,
+            physics=physics,
+            probes=tuple(probes),
+            lower=tuple(lo),
+            upper=tuple(hi),
+            h_over_dx=self.h_over_dx,
             config=dict(self.config),
         )
 

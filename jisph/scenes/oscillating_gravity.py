@@ -63,7 +63,8 @@ def build(
 ) -> Scene:
     """The oscillating-gravity tank for ``case`` (CASE1–4); jitter ε applies to irregular cases.
 
-    dt: fixed step [s], default T/160 = 0.25 ms (see hydrostatic.build on the step size). Probes: ``wall`` (the bottom-centre wall
+    dt: fixed step [s], default T/160 = 0.25 ms (see hydrostatic.build on the step size).
+    Probes: ``wall`` (the bottom-centre wall
     particle, theory at y = 0) and ``interp`` (kernel-interpolated at the bottom centre).
     """
     key = str(case).upper()
@@ -77,8 +78,9 @@ def build(
         raise ValueError(f"dx = {dx} is too coarse: depth needs at least 4 dx")
     b = SceneBuilder(dx=dx, h_over_dx=model.h_over_dx, name="oscillating-gravity")
     b.add_tank(width=width, height=depth + 4 * dx)
-    b.add_fluid((dx, dx), (width - dx, depth + 1e-9 * dx), jitter=jitter if irregular else 0.0,
-                seed=seed)
+    b.add_fluid(
+        (dx, dx), (width - dx, depth + 1e-9 * dx), jitter=jitter if irregular else 0.0, seed=seed
+    )
 
     def gravity(t):
         return jnp.stack([jnp.zeros_like(t), -g_d(t, amplifying)])
@@ -91,8 +93,9 @@ def build(
     xc = 0.5 * width
     b.probe_particle("wall", (xc, 0.0), kind=Kind.WALL)
     b.probe_point("interp", (xc, 0.0))
-    b.config.update({"case": key, "mode": mode, "irregular": irregular, "width": width,
-                     "depth": depth})
+    b.config.update(
+        {"case": key, "mode": mode, "irregular": irregular, "width": width, "depth": depth}
+    )
     scene = b.build()
     rho0 = scene.physics.rho0
 
@@ -105,5 +108,6 @@ def build(
         "p = ρ0 g_d (H − y) loses meaning"
     )
     t_limit = (T_REVERSAL, why) if amplifying else None
-    return Scene(**{**scene.__dict__, "theory": {"wall": theory, "interp": theory},
-                    "t_limit": t_limit})
+    return Scene(
+        **{**scene.__dict__, "theory": {"wall": theory, "interp": theory}, "t_limit": t_limit}
+    )

@@ -8,7 +8,9 @@ from jax import Array
 from jisph.operators import Pairs, corrected_grad_w, det2, gather, inv2
 
 
-def gc_renormalisation(m: Array, det_min: float, safeguard: str = "identity") -> tuple[Array, Array]:
+def gc_renormalisation(
+    m: Array, det_min: float, safeguard: str = "identity"
+) -> tuple[Array, Array]:
     """L_i for GC with the near-singular safeguard (SPEC §5.4, §7). Returns (L, det M).
 
     ``identity``: L = M⁻¹ where det M ≥ det_min, else I.

@@ -1,0 +1,209 @@
+"""The paper's Table 1 (SPEC §9.1): bottom-pressure RMSE of MODEL1–4 in CASE1–4.
+
+Used by ``experiments/table1.py`` and ``jisph reproduce table1``.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from jisph.driver import Simulation, SimulationError
+from jisph.model import PRESETS
+from jisph.neighbours import DomainError
+from jisph.scenes import oscillating_gravity
+
+PAPER = {  # N/m², paper Table 1; MODEL2 "not measurable"
+    ("MODEL1", "CASE1"): 18.34,
+    ("MODEL3", "CASE1"): 12.29,
+    ("MODEL4", "CASE1"): 12.27,
+    ("MODEL1", "CASE2"): 18.88,
+    ("MODEL3", "CASE2"): 15.06,
+    ("MODEL4", "CASE2"): 12.39,
+    ("MODEL1", "CASE3"): 18.26,
+    ("MODEL3", "CASE3"): 10.03,
+    ("MODEL4", "CASE3"): 12.11,
+    ("MODEL1", "CASE4"): 14.17,
+    ("MODEL3", "CASE4"): 9.84,
+    ("MODEL4", "CASE4"): 11.82,
+}
+
+
+def run_case(
+    model_name: str,
+    case: str,
+    *,
+    dx: float,
+    t_end: float,
+    width: float = 1.0,
+    dtype: str = "float64",
+    seed: int = 0,
+    progress: bool = False,
+) -> dict:
+    """One cell: RMSE [Pa] at the wall particle and the interpolated probe, plus diagnostics."""
+    model = PRESETS[model_name]
+    scene = oscillating_gravity.build(model=model, case=case, dx=dx, width=width, seed=seed)
+    sim = Simulation(scene, model, dtype=dtype)
+    row = {
+        "model": model_name,
+        "case": case,
+        "dx": dx,
+        "t_end": t_end,
+        "n": scene.n,
+        "status": "ok",
+        "t_fail": math.nan,
+    }
+    t0 = time.perf_counter()
+    try:
+        res = sim.run(t_end, progress=progress, chunk_steps=200)
+        row["rmse_wall"] = res.rmse("wall", scene.theory["wall"])
+        row["rmse_probe"] = res.rmse("interp", scene.theory["interp"])
+        row["steps"] = res.steps
+        row["cg_mean"] = float(np.mean(res.info["cg_iters"]))
+        row["min_det_m"] = float(np.min(res.info["min_det_m"]))
+        row["max_speed"] = float(np.max(res.info["max_speed"]))
+        row["ds_active_mean"] = float(np.mean(res.info["ds_active_fraction"]))
+        row["_series"] = (
+            res.time,
+            res.probes["wall"],
+            res.probes["interp"],
+            scene.theory["wall"](res.time),
+            res.info,
+        )
+    except (SimulationError, DomainError) as exc:
+        row.update(
+            status="unstable",
+            rmse_wall=math.nan,
+            rmse_probe=math.nan,
+            error=str(exc).splitlines()[0],
+        )
+    row["wall_s"] = time.perf_counter() - t0
+    return row
+
+
+def reproduce(
+    out: Path,
+    *,
+    dx: float = 0.005,
+    t_end: float = 1.0,
+    width: float = 1.0,
+    models=tuple(PRESETS),
+    cases=tuple(oscillating_gravity.CASES),
+    dtype: str = "float64",
+    progress: bool = False,
+) -> list[dict]:
+    """Run every (model, case); write table1.csv, table1.md and p(t) figures into ``out``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    t0 = time.perf_counter()
+    for case in cases:
+        for m in models:
+            row = run_case(m, case, dx=dx, t_end=t_end, width=width, dtype=dtype, progress=progress)
+            print(
+                f"{m} {case}: wall {row['rmse_wall']:.2f} Pa, probe {row['rmse_probe']:.2f} Pa "
+                f"({row['status']}, {row['wall_s']:.0f} s)",
+                flush=True,
+            )
+            rows.append(row)
+    total = time.perf_counter() - t0
+    with open(out / "table1.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["model", "case", "rmse_wall", "rmse_probe"])
+        for r in rows:
+            w.writerow([r["model"], r["case"], f"{r['rmse_wall']:.4f}", f"{r['rmse_probe']:.4f}"])
+    with open(out / "table1_diagnostics.csv", "w", newline="") as f:
+        keys = [
+            "model",
+            "case",
+            "status",
+            "t_fail",
+            "n",
+            "steps",
+            "cg_mean",
+            "min_det_m",
+            "max_speed",
+            "ds_active_mean",
+            "wall_s",
+            "error",
+        ]
+        w = csv.DictWriter(f, fieldnames=keys, extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: r.get(k, "") for k in keys})
+    _markdown(out / "table1.md", rows, models, cases, dx=dx, t_end=t_end, dtype=dtype, total=total)
+    _figures(out, rows)
+    print(f"table1: {len(rows)} runs in {total:.0f} s (dx = {dx} m, t_end = {t_end} s, {dtype})")
+    return rows
+
+
+def _markdown(path, rows, models, cases, *, dx, t_end, dtype, total):
+    by = {(r["model"], r["case"]): r for r in rows}
+    lines = [
+        f"RMSE against p = ρ0 g_d(t) H [N/m²], dx = {dx} m, t ≤ {t_end} s, {dtype}; "
+        f"each cell: wall particle / interpolated probe (paper)",
+        "",
+        "| | " + " | ".join(models) + " |",
+        "|---|" + "---|" * len(models),
+    ]
+    for c in cases:
+        cells = []
+        for m in models:
+            r = by.get((m, c))
+            paper = PAPER.get((m, c))
+            ptxt = f"{paper:.2f}" if paper is not None else "not measurable"
+            if r is None:
+                cells.append("–")
+            elif r["status"] != "ok":
+                cells.append(f"unstable ({ptxt})")
+            else:
+                cells.append(f"{r['rmse_wall']:.2f} / {r['rmse_probe']:.2f} ({ptxt})")
+        lines.append(f"| {c} | " + " | ".join(cells) + " |")
+    lines += ["", f"Total runtime {total:.0f} s."]
+    Path(path).write_text("\n".join(lines) + "\n")
+
+
+def _figures(out: Path, rows) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cases = sorted({r["case"] for r in rows})
+    fig, axes = plt.subplots(len(cases), 1, figsize=(10, 2.6 * len(cases)), squeeze=False)
+    for ax, c in zip(axes[:, 0], cases, strict=True):
+        theory_drawn = False
+        for r in rows:
+            if r["case"] != c or "_series" not in r:
+                continue
+            t, pw, _pi, th, _ = r["_series"]
+            if not theory_drawn:
+                ax.plot(t, th, "k-", lw=1.5, label="theory ρ0 g_d H")
+                theory_drawn = True
+            ax.plot(t, pw, lw=0.7, label=f"{r['model']} ({r['rmse_wall']:.1f} Pa)")
+        ax.set_title(c)
+        ax.set_ylabel("p bottom [Pa]")
+        ax.legend(fontsize=7, ncol=3)
+    axes[-1, 0].set_xlabel("t [s]")
+    fig.tight_layout()
+    fig.savefig(out / "table1_pressure.png", dpi=110)
+    plt.close(fig)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.5))
+    for r in rows:
+        if "_series" not in r or r["case"] != cases[0]:
+            continue
+        t, *_, info = r["_series"]
+        axes[0].plot(t, info["min_det_m"], lw=0.7, label=r["model"])
+        axes[1].semilogy(t, info["max_speed"], lw=0.7, label=r["model"])
+    axes[0].set_ylabel("min det M_i (fluid)")
+    axes[1].set_ylabel("max speed [m/s]")
+    for ax in axes:
+        ax.set_xlabel("t [s]")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "table1_diagnostics.png", dpi=110)
+    plt.close(fig)
