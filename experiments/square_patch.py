@@ -73,6 +73,31 @@ def min_pair_distance(r: np.ndarray, chunk: int = 256) -> float:
     return best
 
 
+class StepBudgetExceeded(RuntimeError):
+    """A segment ran past its step budget: the time step collapsed (a blow-up in progress)."""
+
+
+def _guarded(sim_cls):
+    """A Simulation subclass whose run() stops once ``budget`` steps have been attempted.
+
+    The driver asks for a jitted chunk before each one it runs, so counting those requests is
+    a hook into its loop that leaves its checks (overflow, NaN, domain, PCG) untouched.
+    """
+
+    class GuardedSimulation(sim_cls):
+        budget: float | None = None
+        used: int = 0
+
+        def chunk_fn(self, t_end: float, n_steps: int):
+            if self.budget is not None:
+                if self.used + n_steps > self.budget:
+                    raise StepBudgetExceeded(f"step budget {self.budget:.0f} exhausted")
+                self.used += n_steps
+            return super().chunk_fn(t_end, n_steps)
+
+    return GuardedSimulation
+
+
 def run_one(model, l_over_dx: int, t_omega_end: float, t_omega_acc: float, out: Path, *,
             dtype: str, omega: float = 1.0, side: float = 1.0,
             collapse_factor: float = COLLAPSE_FACTOR) -> dict:
@@ -89,7 +114,7 @@ def run_one(model, l_over_dx: int, t_omega_end: float, t_omega_acc: float, out: 
 
     scene = sp.build(model=model, l_over_dx=l_over_dx, side=side, omega=omega,
                      t_omega_max=max(t_omega_end, 2.0))
-    sim = Simulation(scene, model, dtype=dtype)
+    sim = _guarded(Simulation)(scene, model, dtype=dtype)
     rho0 = scene.physics.rho0
     scale = rho0 * omega**2 * side**2
     stops = sorted({c for c in CHECKPOINTS if c < t_omega_end - 1e-12} | {t_omega_end})
@@ -108,14 +133,21 @@ def run_one(model, l_over_dx: int, t_omega_end: float, t_omega_acc: float, out: 
     dt_cap = scene.physics.dt if scene.physics.dt is not None else scene.physics.dt_max
     for k, tw in enumerate(stops):
         path = out / "runs" / f"{model.name}_L{l_over_dx}_seg{k}.h5"
+        nominal = (tw - reached) / omega / dt_cap
+        sim.budget, sim.used = collapse_factor * nominal + 50, 0
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", CGWarning)  # counted in res.cg_failures
                 res = sim.run(tw / omega, state=state, out=path, progress=False, chunk_steps=50)
-        except (SimulationError, DomainError) as exc:
+        except (SimulationError, DomainError, StepBudgetExceeded) as exc:
             # the chunk that failed is not in the run file; what came before it is
             failure = f"{type(exc).__name__}: {exc}"
             run = load(path)
+            if isinstance(exc, StepBudgetExceeded):
+                vmax = float(np.max(run["diagnostics"]["max_speed"], initial=0.0))
+                failure = (f"time step collapsed: more than {sim.budget:.0f} steps for tω "
+                           f"{reached:g}–{tw:g} (nominal {nominal:.0f}), max speed "
+                           f"{vmax:.3g} m/s")
             times.append(run["probes"]["time"])
             pcs.append(run["probes"]["center"])
             for f_, v in run["diagnostics"].items():
@@ -131,12 +163,6 @@ def run_one(model, l_over_dx: int, t_omega_end: float, t_omega_acc: float, out: 
         steps += res.steps
         cg_failures += res.cg_failures
         state = res.state
-        nominal = (tw - reached) / omega / dt_cap
-        if res.steps > collapse_factor * nominal:
-            vmax = float(np.max(res.info["max_speed"]))
-            failure = (f"time step collapsed: {res.steps} steps for tω {reached:g}–{tw:g} "
-                       f"(nominal {nominal:.0f}), max speed {vmax:.3g} m/s")
-            break  # ``reached`` stays at the last clean checkpoint
         reached = tw
         r = np.asarray(state.particles.r)
         radius[tw] = float(np.max(np.linalg.norm(r, axis=1)))

@@ -259,3 +259,138 @@ def calibrate(
         wall_seconds=_time.perf_counter() - t0,
         extra={"reallocations": reallocations, "start": start},
     )
+
+
+# -- command line (``jisph calibrate``; registered in jisph/cli.py) ------------------------
+
+
+def add_parser(sub) -> None:
+    """Register the ``calibrate`` subcommand on an argparse subparsers object."""
+    c = sub.add_parser(
+        "calibrate",
+        help="fit alpha_ds (Adam through the solver) to a probe's theory or a twin run",
+        description="Fit alpha_ds so that a probe's pressure history matches the scene's "
+                    "theory (default) or a twin run at --twin ALPHA (SPEC §10). Writes "
+                    "loss.csv, result.json and calibration.png to --out.",
+    )
+    c.add_argument("scene", help="scene name, e.g. oscillating-gravity")
+    c.add_argument("--model", default="MODEL3", help="MODEL1..MODEL4 (default MODEL3; DS on)")
+    c.add_argument("--case", default=None, help="oscillating-gravity case, CASE1..CASE4")
+    c.add_argument("--dx", type=float, default=None, help="particle spacing [m]")
+    c.add_argument("--width", type=float, default=None, help="tank width [m]")
+    c.add_argument("--depth", type=float, default=None, help="water depth [m]")
+    c.add_argument("--jitter", type=float, default=None, help="irregular-layout jitter ε")
+    c.add_argument("--seed", type=int, default=None, help="layout seed")
+    c.add_argument("--dt", type=float, default=None, help="fixed time step [s]")
+    c.add_argument("--probe", default=None, help="probe name (default: the scene's first)")
+    c.add_argument("--steps", type=int, default=50, help="horizon in steps (default 50)")
+    c.add_argument("--t-min", type=float, default=0.0, help="loss window start [s]")
+    c.add_argument("--alpha0", type=float, default=0.6, help="start value (default 0.6)")
+    c.add_argument("--twin", type=float, default=None, metavar="ALPHA",
+                   help="target = the same run at alpha_ds = ALPHA (twin experiment)")
+    c.add_argument("--iters", type=int, default=40, help="Adam iterations (default 40)")
+    c.add_argument("--lr", type=float, default=0.15, help="initial learning rate (logit units)")
+    c.add_argument("--final-lr", type=float, default=0.005, help="final learning rate")
+    c.add_argument("--offset", default="0.25,0.25", metavar="DX,DY",
+                   help="rigid translation of the scene [m], keeping particles off the "
+                        "origin (see jisph.grad.translate_scene; default 0.25,0.25)")
+    c.add_argument("--dtype", default="float64", choices=["float32", "float64"])
+    c.add_argument("--out", default="out/calibrate", help="output directory")
+
+
+def cli_main(args) -> int:
+    """Run ``jisph calibrate`` from parsed arguments."""
+    import inspect
+    import json
+    from pathlib import Path
+
+    if args.dtype == "float64":
+        jax.config.update("jax_enable_x64", True)
+    from jisph.driver import Simulation
+    from jisph.grad import translate_scene
+    from jisph.model import get_model
+    from jisph.scenes import get_scene
+
+    model = get_model(args.model)
+    if not model.ds:
+        raise ValueError(f"model {model.name} has no DS: alpha_ds does nothing to calibrate")
+    build = get_scene(args.scene)
+    kwargs = {"model": model}
+    for k in ("case", "dx", "width", "depth", "jitter", "seed", "dt"):
+        v = getattr(args, k)
+        if v is not None:
+            if k not in inspect.signature(build).parameters:
+                raise ValueError(f"--{k} does not apply to scene {args.scene!r}")
+            kwargs[k] = v
+    scene = build(**kwargs)
+    off = tuple(float(v) for v in str(args.offset).split(","))
+    if len(off) != 2:
+        raise ValueError(f"--offset {args.offset!r}: give two numbers DX,DY")
+    if any(off):
+        scene = translate_scene(scene, off)
+    probe = args.probe or scene.probes[0].name
+    sim = Simulation(scene, model, dtype=args.dtype)
+    print(scene.summary())
+    if args.twin is not None:
+        target = twin_target(sim, args.twin, n_steps=args.steps, probe=probe)
+        what = f"twin run at alpha_ds = {args.twin}"
+    else:
+        if probe not in scene.theory:
+            raise ValueError(f"probe {probe!r} has no theory in scene {args.scene!r}: "
+                             "give --twin ALPHA")
+        target = scene.theory[probe]
+        what = "theory"
+    print(f"model {model.name}, probe {probe!r} vs {what}, {args.steps} steps of "
+          f"{scene.physics.dt} s, alpha_ds from {args.alpha0}")
+
+    def report(i, row):
+        print(f"  iter {i:3d}  alpha_ds {row['alpha_ds']:.5f}  loss {row['loss']:.6g} Pa²  "
+              f"dL/dalpha {row['grad_alpha_ds']:.4g}", flush=True)
+
+    res = calibrate(sim, target, n_steps=args.steps, probe=probe, init={"alpha_ds": args.alpha0},
+                    learning_rate=args.lr, final_learning_rate=args.final_lr,
+                    max_iters=args.iters, t_min=args.t_min, callback=report)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    res.to_csv(out / "loss.csv")
+    before, after = res.rmse()
+    summary = {
+        "scene": scene.name, "config": scene.config, "model": model.name, "probe": probe,
+        "target": what, "n_steps": args.steps, "dt": scene.physics.dt, "dtype": args.dtype,
+        "alpha_start": args.alpha0, "alpha_fitted": res.value(), "loss_start": res.initial_loss,
+        "loss_fitted": res.loss, "rmse_start": before, "rmse_fitted": after,
+        "iterations": res.iterations, "wall_seconds": res.wall_seconds,
+    }
+    (out / "result.json").write_text(json.dumps(summary, indent=2, default=repr))
+    png = plot_calibration(res, out / "calibration.png")
+    print(f"alpha_ds {args.alpha0} -> {res.value():.5f}; loss {res.initial_loss:.6g} -> "
+          f"{res.loss:.6g} Pa²; RMSE {before:.3f} -> {after:.3f} Pa "
+          f"({res.iterations} iterations, {res.wall_seconds:.1f} s)")
+    print(f"wrote {out / 'loss.csv'}, {out / 'result.json'} and {png}")
+    return 0
+
+
+def plot_calibration(res: CalibrationResult, path):
+    """Loss curve, parameter path and probe histories (before/after/target) as one PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 3, figsize=(13, 3.6))
+    it = np.arange(res.iterations)
+    ax[0].semilogy(it, np.maximum(res.history["loss"], 1e-300))
+    ax[0].set(xlabel="iteration", ylabel="loss [Pa²]", title="loss")
+    for f in res.fit:
+        ax[1].plot(it, res.history[f], label=f)
+    ax[1].set(xlabel="iteration", ylabel="value", title="parameters")
+    ax[1].legend()
+    ax[2].plot(res.times, res.target, "k-", label="target")
+    ax[2].plot(res.times, res.initial_probe, "--", label="start")
+    ax[2].plot(res.times, res.fitted_probe, ":", label="fitted")
+    ax[2].set(xlabel="t [s]", ylabel="p [Pa]", title="probe")
+    ax[2].legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -70,6 +70,9 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--cases", default="CASE1,CASE2,CASE3,CASE4")
     rp.add_argument("--dtype", default="float64", choices=["float32", "float64"])
     rp.add_argument("--out", default="out/table1", help="output directory")
+    from jisph.calibrate import add_parser as _add_calibrate
+
+    _add_calibrate(sub)
     return p
 
 
@@ -162,6 +165,10 @@ def main(argv: list[str] | None = None) -> int:
                       models=args.models.split(","), cases=args.cases.split(","),
                       dtype=args.dtype)
             return 0
+        if args.command == "calibrate":
+            from jisph.calibrate import cli_main
+
+            return cli_main(args)
         if args.command == "plot":
             from jisph.plotting import animate, plot_frames, plot_probes
 

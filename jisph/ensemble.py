@@ -185,15 +185,31 @@ class Ensemble:
         *,
         dtype: str = "float64",
         devices: Sequence | None = None,
+        skin: float | None = None,
+        capacity_multiplier: float = 1.3,
+        transform: Callable[[Scene], Scene] | None = None,
         **build_kwargs,
     ) -> Ensemble:
-        """Members ``build(model=model, seed=s, **build_kwargs)`` for every seed s."""
+        """Members ``build(model=model, seed=s, **build_kwargs)`` for every seed s.
+
+        transform: applied to each built scene (e.g. ``lambda s: translate_scene(s, off)``).
+        """
         scenes = [build(model=model, seed=int(s), **build_kwargs) for s in seeds]
-        ens = cls(scenes, model, dtype=dtype, devices=devices)
+        if transform is not None:
+            scenes = [transform(s) for s in scenes]
+        ens = cls(scenes, model, dtype=dtype, devices=devices, skin=skin,
+                  capacity_multiplier=capacity_multiplier)
         ens.seeds = [int(s) for s in seeds]
         return ens
 
     # -- neighbour lists -------------------------------------------------------------------
+
+    def set_extra_capacity(self, extra: int) -> None:
+        """Reallocate the shared list with ``extra`` slots beyond the worst member's need
+        (neighbour and cell buffers; negative values undersize it, which tests use to force
+        the overflow-and-redo path)."""
+        self._extra = int(extra)
+        self.template = self._allocate_template()
 
     def _allocate_template(self, positions: Sequence | None = None):
         """A host-allocated list whose capacities cover every member (plus ``self._extra``)."""
@@ -348,6 +364,7 @@ class Ensemble:
                 steps += len(sel)
             state, nbrs = new_state, new_nbrs
         wall = _time.perf_counter() - t0
+        self.nbrs = nbrs
         final = self._fetch(state)
         members = []
         for b in range(b_real):

@@ -1,0 +1,83 @@
+"""Calibration of α_ds with optax (issue 5, SPEC §10): a twin experiment and the CLI.
+
+Twin scene: the oscillating-gravity tank, CASE4, 0.2 m × 0.05 m at dx = 1 cm (224 particles),
+MODEL3, fixed dt = 0.5 ms, float64, translated off the origin (jisph.grad.translate_scene).
+The layout jitter is ε = 0.25, not the paper's 0.1: DS acts only on pairs closer than α_ds·dx,
+and with ε = 0.1 no pair is ever closer than ~0.83 dx, so the loss is exactly flat (zero
+gradient) from α = 0.6 up to there and no gradient method can leave the start. With ε = 0.25
+pairs start as close as ~0.6 dx. The horizon is 5 steps: over longer horizons the response to
+α decorrelates (the loss becomes rough, with local minima); over 5 steps it falls
+monotonically from 0.6 to the cusp at 0.85 (scanned in steps of 0.01).
+"""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jisph.calibrate import (
+    calibrate,
+    from_unconstrained,
+    to_unconstrained,
+    twin_target,
+)
+from jisph.driver import Simulation
+from jisph.grad import translate_scene
+from jisph.model import MODEL3
+from jisph.scenes import oscillating_gravity as og
+
+TWIN = dict(case="CASE4", dx=0.01, width=0.2, depth=0.05, dt=5e-4, jitter=0.25)
+
+
+def twin_sim():
+    return Simulation(translate_scene(og.build(model=MODEL3, **TWIN), (0.25, 0.25)), MODEL3)
+
+
+def test_twin_experiment_recovers_alpha():
+    sim = twin_sim()
+    n = 5
+    target = twin_target(sim, 0.85, n_steps=n)
+    res = calibrate(sim, target, n_steps=n, init={"alpha_ds": 0.6}, learning_rate=0.15,
+                    final_learning_rate=0.005, max_iters=40)
+    assert res.history["alpha_ds"][0] == pytest.approx(0.6)
+    assert abs(res.value("alpha_ds") - 0.85) <= 0.01, res.history["alpha_ds"]
+    assert res.loss < 1e-2 * res.initial_loss
+    before, after = res.rmse()
+    assert after < before
+    assert np.all(np.isfinite(res.history["grad_alpha_ds"]))
+
+
+def test_unconstrained_round_trip():
+    for name, v in (("alpha_ds", 0.85), ("kappa", 1.3), ("beta", 0.97)):
+        z = to_unconstrained(name, v)
+        assert float(from_unconstrained(name, jnp.asarray(z))) == pytest.approx(v, rel=1e-12)
+    with pytest.raises(ValueError):
+        to_unconstrained("alpha_ds", 1.0)
+
+
+def test_calibrate_rejects_bad_input():
+    from jisph.scenes import hydrostatic
+
+    sim = twin_sim()
+    with pytest.raises(ValueError, match="fit"):
+        calibrate(sim, np.zeros(3), n_steps=3, fit=("h_over_dx",))
+    with pytest.raises(ValueError, match="shape"):
+        calibrate(sim, np.zeros(4), n_steps=3)
+    with pytest.raises(ValueError, match="probe"):
+        calibrate(sim, np.zeros(3), n_steps=3, probe="nope")
+    adaptive = Simulation(hydrostatic.build(model=MODEL3, width=0.1, depth=0.05, dx=0.01), MODEL3)
+    with pytest.raises(ValueError, match="fixed time step"):
+        calibrate(adaptive, np.zeros(3), n_steps=3, probe=adaptive.scene.probes[0].name)
+
+
+def test_cli_calibrate(tmp_path, capsys):
+    from jisph.cli import main
+
+    rc = main(["calibrate", "oscillating-gravity", "--case", "CASE4", "--dx", "0.01",
+               "--width", "0.2", "--depth", "0.05", "--jitter", "0.25", "--dt", "5e-4",
+               "--steps", "3", "--iters", "2", "--twin", "0.85", "--out", str(tmp_path)])
+    assert rc == 0
+    for f in ("loss.csv", "result.json", "calibration.png"):
+        assert (tmp_path / f).stat().st_size > 0
+    rows = np.loadtxt(tmp_path / "loss.csv", delimiter=",", skiprows=1)
+    assert rows.shape == (2, 4)
+    assert "alpha_ds 0.6 ->" in capsys.readouterr().out
