@@ -74,6 +74,10 @@ def main(argv=None) -> int:
     ap.add_argument("--alpha0", type=float, default=None,
                     help="start value (default: the model's alpha_ds)")
     ap.add_argument("--iters", type=int, default=None)
+    ap.add_argument("--lr", type=float, default=0.03,
+                    help="initial Adam learning rate in logit units (default 0.03, i.e. steps "
+                         "of ~0.004 in alpha_ds near 0.85: the CASE2 loss has a cliff at the "
+                         "edge of the DS-inactive range that larger steps jump over)")
     ap.add_argument("--dtype", default="float64", choices=["float32", "float64"])
     ap.add_argument("--out", default="experiments/out/calibrate_alpha")
     args = ap.parse_args(argv)
@@ -99,7 +103,8 @@ def main(argv=None) -> int:
         print(f"train {case}: {sim.scene.summary()}; {n} steps of {sim.scene.physics.dt} s, "
               f"alpha_ds from {alpha0}", flush=True)
         res = calibrate(sim, sim.scene.theory["wall"], n_steps=n, init={"alpha_ds": alpha0},
-                        learning_rate=0.1, final_learning_rate=0.005, max_iters=iters,
+                        learning_rate=args.lr, final_learning_rate=args.lr / 20,
+                        max_iters=iters,
                         callback=lambda i, r: print(
                             f"  {i:3d} alpha {r['alpha_ds']:.5f} loss {r['loss']:.5g} "
                             f"dL/da {r['grad_alpha_ds']:.4g}", flush=True))

@@ -45,19 +45,22 @@ def main() -> None:
         sim = jisph.Simulation(scene, model)
         t0 = time.perf_counter()
         row = {"variant": name, "dx": a.dx, "case": a.case, "t_end": a.t_end, "status": "ok"}
+        h5 = out / f"{name}.h5"
         try:
-            res = sim.run(a.t_end, progress=False, chunk_steps=100)
-            t, info = res.time, res.info
+            res = sim.run(a.t_end, progress=False, chunk_steps=20, out=h5)
             row["rmse_wall"] = res.rmse("wall", scene.theory["wall"])
-            series[name] = (t, info["max_speed"], info["min_det_m"])
         except (jisph.SimulationError, DomainError) as exc:
             row["status"] = str(exc).splitlines()[0][:120]
             row["rmse_wall"] = float("nan")
+        run = jisph.io.load(h5)  # everything up to a failure is kept
+        d = run["diagnostics"]
+        series[name] = (run["probes"]["time"], d["max_speed"], d["min_det_m"])
         row["wall_s"] = round(time.perf_counter() - t0, 1)
         if name in series:
             t, sp, det = series[name]
             row["max_speed"] = float(sp.max())
             row["t_speed_over_0.1"] = float(t[np.argmax(sp > 0.1)]) if np.any(sp > 0.1) else None
+            row["t_last"] = float(t[-1])
             row["min_det_m"] = float(det.min())
             row["frac_steps_det_below_0.3"] = float(np.mean(det < 0.3))
         print(row, flush=True)

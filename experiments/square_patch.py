@@ -14,13 +14,16 @@ tω = 4 (stability). Outputs in ``--out`` (default experiments/out/square_patch)
 
 Usage::
 
-    python experiments/square_patch.py --quick     # L/dx = 20, tω = 0.5, MODEL1 + MODEL4: ~1 min
+    python experiments/square_patch.py --quick     # L/dx = 20, tω = 0.5, MODEL1 + MODEL4: ~30 s
     python experiments/square_patch.py             # L/dx = 50 and 100, tω = 4, all models
 
-Expected runtime of the full mode on a 2-core CPU in float64: L/dx = 50 (2 601 particles,
-~1 400 steps to tω = 4) about 2 min per model; L/dx = 100 (10 201 particles, ~2 800 steps,
-~2× the CG iterations) about 30 min per model, so roughly 2–2.5 h for all eight runs.
-``--resolutions 50`` alone takes ~8 min.
+Measured on a 2-core CPU, float64 (commit 59833f6): ``--resolutions 50`` takes ~130 s
+(2 601 particles; MODEL4 ~1 900–2 200 steps to tω = 4 in ~60 s, the other three stop at their
+blow-up within ~20–30 s each). L/dx = 100 (10 201 particles, twice the steps, ~2× the CG
+iterations) is expected at ~15–20 min for MODEL4 and ~5 min for each failing model, so
+~30–40 min for the full mode (not run here). A blow-up shrinks Δt = C_u dx/max|u| without
+bound, so a segment that needs more than COLLAPSE_FACTOR × its nominal steps is stopped and
+reported as "time step collapsed" instead of grinding on (MODEL2 took 630 s without it).
 """
 
 from __future__ import annotations
@@ -126,6 +129,7 @@ def run_one(model, l_over_dx: int, t_omega_end: float, t_omega_acc: float, out: 
     snaps = {0.0: (np.asarray(scene.r), np.asarray(scene.p))}
     radius = {0.0: float(np.max(np.linalg.norm(scene.r, axis=1)))}
     failure = None
+    last_clean = (0.0, np.asarray(scene.r), np.asarray(scene.p))
     reached = 0.0
     steps = 0
     cg_failures = 0
@@ -164,6 +168,7 @@ def run_one(model, l_over_dx: int, t_omega_end: float, t_omega_acc: float, out: 
         cg_failures += res.cg_failures
         state = res.state
         reached = tw
+        last_clean = (tw, np.asarray(state.particles.r), np.asarray(state.particles.p))
         r = np.asarray(state.particles.r)
         radius[tw] = float(np.max(np.linalg.norm(r, axis=1)))
         if any(abs(tw - s) < 1e-9 for s in SNAPSHOT_T_OMEGA) or k == len(stops) - 1:
@@ -187,7 +192,8 @@ def run_one(model, l_over_dx: int, t_omega_end: float, t_omega_acc: float, out: 
     return {
         "model": model.name, "l_over_dx": l_over_dx, "n": scene.n, "steps": steps,
         "wall_s": wall, "reached_t_omega": reached, "failure": failure,
-        "t": t, "pc": pc, "ref": ref, "info": info, "snaps": snaps, "radius": radius,
+        "t": t, "pc": pc, "ref": ref, "info": info, "snaps": snaps, "last_clean": last_clean,
+        "radius": radius,
         "tips": tips, "max_abs_err_pa": max_err, "rel_err": max_err / abs(sp.P_CENTER_0 * scale),
         "rmse_pa": rmse, "max_err_until_failure_pa": err_upto, "cg_failures": cg_failures,
         "first_pc_pa": float(pc[1]) if len(pc) > 1 else math.nan,
@@ -228,6 +234,13 @@ def plot_pc(results: list[dict], path: Path, t_omega_acc: float) -> None:
     plt.close(fig)
 
 
+def _snapshot(r: dict, tw) -> tuple[float, np.ndarray, np.ndarray] | None:
+    """(tω, positions, pressure) of run r at checkpoint tw, or its last clean state."""
+    if tw == "last":
+        return r["last_clean"] if r["failure"] else None
+    return (tw, *r["snaps"][tw]) if tw in r["snaps"] else None
+
+
 def plot_snapshots(results: list[dict], lod: int, path: Path) -> None:
     import matplotlib
 
@@ -235,7 +248,9 @@ def plot_snapshots(results: list[dict], lod: int, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     rows = [r for r in results if r["l_over_dx"] == lod]
-    cols = sorted({tw for r in rows for tw in r["snaps"]})
+    cols: list = sorted({tw for r in rows for tw in r["snaps"]})
+    if any(r["failure"] for r in rows):
+        cols.append("last")  # the last clean checkpoint of a run that failed
     fig, axes = plt.subplots(len(rows), len(cols), figsize=(3.4 * len(cols) + 1, 3.4 * len(rows)),
                              squeeze=False, constrained_layout=True)
     sc = None
@@ -243,8 +258,9 @@ def plot_snapshots(results: list[dict], lod: int, path: Path) -> None:
         # one scale per column: the patch's extent (capped at 3.5 L against stray particles)
         lim = 0.6
         for r in rows:
-            if tw in r["snaps"]:
-                ext = np.quantile(np.abs(r["snaps"][tw][0]), 0.999) / r["side"]
+            snap = _snapshot(r, tw)
+            if snap is not None:
+                ext = np.quantile(np.abs(snap[1]), 0.999) / r["side"]
                 lim = max(lim, 1.05 * float(ext))
         lim = min(lim, 3.5)
         for i, r in enumerate(rows):
@@ -254,14 +270,17 @@ def plot_snapshots(results: list[dict], lod: int, path: Path) -> None:
             ax.set_ylim(-lim, lim)
             ax.set_xticks([])
             ax.set_yticks([])
-            if tw not in r["snaps"]:
-                ax.set_title(f"{r['model']}, tω = {tw:g}: no data", fontsize=9)
+            snap = _snapshot(r, tw)
+            if snap is None:
+                label = "last clean: run did not fail" if tw == "last" else f"tω = {tw:g}: no data"
+                ax.set_title(f"{r['model']}, {label}", fontsize=9)
                 continue
-            pos, p = r["snaps"][tw]
+            tws, pos, p = snap
             size = max(0.5, 4000.0 / len(p))
             sc = ax.scatter(pos[:, 0] / r["side"], pos[:, 1] / r["side"], c=p / r["scale"], s=size,
                             cmap="viridis", vmin=-0.16, vmax=0.02, linewidths=0)
-            ax.set_title(f"{r['model']}, tω = {tw:g}", fontsize=9)
+            extra = " (last clean)" if tw == "last" else ""
+            ax.set_title(f"{r['model']}, tω = {tws:g}{extra}", fontsize=9)
     if sc is not None:
         fig.colorbar(sc, ax=axes, shrink=0.8, label="p / (ρ ω² L²)")
     fig.savefig(path, dpi=110)

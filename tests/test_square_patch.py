@@ -89,7 +89,10 @@ def test_first_step_center_pressure_and_placement():
 def test_no_nan_to_t_omega_1(name):
     """Each model to tω = 1 at L/dx = 20: a clean run (all four are, measured), or for MODEL2
     only, a clean SimulationError naming the step. The patch's extent follows the reference
-    tip radius (0.9988 L) within 5 %; MODEL4 also matches p_c(tω = 1) = −103.8 Pa within 10 %."""
+    tip radius (0.9988 L) within 5 %. MODEL4 also follows the reference p_c: RMSE over tω ≤ 1
+    below 10 Pa (measured 6.0 Pa) and the mean over tω ∈ [0.75, 1] within 5 % (measured
+    0.5 %); single samples carry ±20 Pa spikes. MODEL1–3 run clean but their p_c is not
+    checked: without GC + DS it collapses or oscillates in the negative-pressure field."""
     model = PRESETS[name]
     scene = sp.build(model=model, l_over_dx=20, t_omega_max=1.0)
     sim = Simulation(scene, model)
@@ -106,4 +109,8 @@ def test_no_nan_to_t_omega_1(name):
     tip = float(np.max(np.linalg.norm(r, axis=1)))
     assert tip == pytest.approx(sp.reference_tip_radius(1.0), rel=0.05)
     if name == "MODEL4":
-        assert res.probes["center"][-1] == pytest.approx(scene.theory["center"](1.0), rel=0.10)
+        pc = res.probes["center"]
+        ref = scene.theory["center"](res.time)
+        assert float(np.sqrt(np.mean((pc - ref) ** 2))) < 10.0
+        late = res.time >= 0.75
+        assert float(np.mean(pc[late])) == pytest.approx(float(np.mean(ref[late])), rel=0.05)
