@@ -21,7 +21,7 @@ from jisph import __version__
 from jisph import operators as ops
 from jisph.kernel import lattice_sum
 from jisph.model import MODEL1, Model
-from jisph.neighbours import NeighbourSearch, default_skin
+from jisph.neighbours import DomainError, NeighbourSearch, default_skin
 from jisph.ppe import free_surface
 from jisph.scenes.builder import Scene
 from jisph.state import Kind, Particles, SimState, StepInfo
@@ -325,10 +325,6 @@ class Simulation:
                         f"non-finite state at step {step0 + k + 1}, t = {bad_t:.6g} s "
                         f"(model {self.model.name}); records up to the previous step are kept"
                     )
-                self.search.check_inside(
-                    np.asarray(new_state.particles.r),
-                    where=f" at step {int(new_state.step)}, t = {float(new_state.t):.6g} s",
-                )
                 failed = active & ~infos.cg_converged.astype(bool)
                 if np.any(failed):
                     cg_failures += int(np.sum(failed))
@@ -344,6 +340,19 @@ class Simulation:
                         )
                         raise SimulationError(msg)
                     warnings.warn(msg, CGWarning, stacklevel=2)
+                try:
+                    self.search.check_inside(
+                        np.asarray(new_state.particles.r),
+                        where=f" at step {int(new_state.step)}, t = {float(new_state.t):.6g} s",
+                    )
+                except DomainError as exc:
+                    self._record(writer, times, probe_rows, info_rows, infos, pvals, active, None)
+                    if np.any(failed):
+                        raise DomainError(
+                            f"{exc} — after {int(np.sum(failed))} failed PCG solve(s) in this "
+                            "chunk: the run has most likely blown up"
+                        ) from exc
+                    raise
                 self._record(writer, times, probe_rows, info_rows, infos, pvals, active, None)
                 steps_done += int(np.sum(active))
                 state, nbrs = new_state, new_nbrs

@@ -66,3 +66,30 @@ def lattice_sum(h_over_dx: float) -> float:
     q = np.sqrt(gx**2 + gy**2) / h_over_dx
     s = np.clip(1.0 - 0.5 * q, 0.0, None)
     return float(np.sum(7.0 / (4.0 * math.pi * h_over_dx**2) * s**4 * (2 * q + 1)))
+
+
+def consistent_kappa(h_over_dx: float) -> float:
+    """κ for which the ``hl`` Laplacian equals, on the regular lattice, the divergence of a
+    gradient as the PPE's pair-sum source measures it (SPEC §5.3 [CHOICE]): the lattice moment
+    of the source, −Σ V F x² (0.964 at h = 1.3dx), over that of the κ = ½ Laplacian,
+    Σ V (W'' − W'/r) r²/8 (1.0195). 0.4727 at h = 1.3dx; κ = ½ leaves p 5.5 % low.
+    """
+    import numpy as np
+
+    n = int(math.ceil(SUPPORT * h_over_dx)) + 1
+    i = np.arange(-n, n + 1)
+    gx, gy = np.meshgrid(i, i)
+    x = gx.ravel().astype(float)
+    r = np.sqrt(gx**2 + gy**2).ravel().astype(float)
+    keep = r > 0
+    x, r = x[keep], r[keep]
+    h = h_over_dx
+    q = r / h
+    s = np.clip(1.0 - 0.5 * q, 0.0, None)
+    alpha = 7.0 / (4.0 * math.pi * h * h)
+    fr = -(5.0 * alpha / h**2) * s**3
+    d2 = (5.0 * alpha / h**2) * s**2 * (2.0 * q - 1.0)
+    vol = 1.0 / lattice_sum(h_over_dx)
+    lap_moment = vol * np.sum((d2 - fr) * r**2) / 8.0
+    src_moment = -vol * np.sum(fr * x**2)
+    return float(0.5 * src_moment / lap_moment)

@@ -50,9 +50,11 @@ class Model:
     ds: apply the Dynamic Stabilizer after the corrector (SPEC §8).
     alpha_ds: DS radius d_ij = alpha_ds (d_i + d_j)/2, in (0, 1).
     ds_direction: reference direction ê_ij, ``"pre_corrector"`` (default) or ``"velocity"``.
-    laplacian: PPE Laplacian variant (SPEC §5.3); kappa its factor for ``"hl"``.
+    laplacian: PPE Laplacian variant (SPEC §5.3); kappa its factor for ``"hl"`` (None: the
+        lattice-consistent value, kernel.consistent_kappa(h_over_dx) = 0.4727 at h = 1.3dx).
     beta: free surface where ρ* < beta·ρ0 (SPEC §6.1), in (0, 1).
-    surface_divr: also require ∇·r < surface_divr (in (0, 2]; None: density test alone).
+    surface_divr: also require ∇·r < surface_divr (in (0, 2]; None, the default: density test
+        alone; 1.5 stops second-layer flicker at tank walls but hurt MODEL1 in the square patch).
     h_over_dx: smoothing length over spacing, in [1, 2].
     det_min: L_i falls back to I where det M_i < det_min (SPEC §5.4), in [0, 1).
     gc_safeguard: how GC treats near-singular M_i: ``"identity"`` (L = I) or ``"blend"``
@@ -70,9 +72,9 @@ class Model:
     alpha_ds: float = 0.85
     ds_direction: str = "pre_corrector"
     laplacian: str = "hl"
-    kappa: float = 0.5
+    kappa: float | None = None
     beta: float = 0.97
-    surface_divr: float | None = 1.5
+    surface_divr: float | None = None
     h_over_dx: float = 1.3
     det_min: float = 0.3
     gc_safeguard: str = "identity"
@@ -88,7 +90,8 @@ class Model:
         _check_choice("gc_safeguard", self.gc_safeguard, GC_SAFEGUARDS)
         _check_choice("wall_rows", self.wall_rows, WALL_ROWS)
         _check_range("alpha_ds", self.alpha_ds, 0.0, 1.0, lo_open=True, hi_open=True)
-        _check_range("kappa", self.kappa, 0.0, 2.0, lo_open=True)
+        if self.kappa is not None:
+            _check_range("kappa", self.kappa, 0.0, 2.0, lo_open=True)
         _check_range("beta", self.beta, 0.0, 1.0, lo_open=True, hi_open=True)
         _check_range("h_over_dx", self.h_over_dx, 1.0, 2.0)
         if self.surface_divr is not None:
@@ -105,7 +108,10 @@ class Model:
     @property
     def params(self) -> ModelParams:
         """The float parameters as a pytree, for tracing and differentiation."""
-        return ModelParams(alpha_ds=self.alpha_ds, kappa=self.kappa, beta=self.beta)
+        from jisph.kernel import consistent_kappa
+
+        kappa = consistent_kappa(self.h_over_dx) if self.kappa is None else self.kappa
+        return ModelParams(alpha_ds=self.alpha_ds, kappa=kappa, beta=self.beta)
 
     def replace(self, **changes) -> Model:
         """A copy with some fields changed, validated again."""

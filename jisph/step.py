@@ -212,7 +212,10 @@ def make_step(
             # their wall (full stencils in fluid rows) it belongs in the wall's row. The pair
             # term is symmetric, so the boundary row takes it twice and the fluid row not at all.
             bj = ops.gather(boundary, pr.j)
-            pw = jnp.where(boundary[:, None] == bj, 1.0, jnp.where(boundary[:, None], 2.0, 0.0))
+            # The wall row balances its Laplacian flux −G·B (B ∝ κ for hl) against the pair
+            # terms; the weight 4κ (2 at κ = ½) makes the hydrostatic solution exact for any κ.
+            w_b = 4.0 * params.kappa if model.laplacian == "hl" else 2.0
+            pw = jnp.where(boundary[:, None] == bj, 1.0, jnp.where(boundary[:, None], w_b, 0.0))
         else:
             pw = None
         source = ops.hs_source(ops.density_rate(pr, u_star, pn.m, pw), rho0, dt)

@@ -170,7 +170,7 @@ def test_bad_checkpoints_fail_clearly(fresh, straight, tmp_path):
         cfg["model"]["kappa"] = 0.4
         f.attrs["config"] = json.dumps(cfg)
     with pytest.raises(jc.CheckpointError, match=r"another configuration.*model\.kappa: "
-                                                 r"checkpoint 0\.4, simulation 0\.5.*width"):
+                                                 r"checkpoint 0\.4, simulation None.*width"):
         sim.run(T_END, restart_from=other, progress=False, chunk_steps=5)
 
     damaged = tmp_path / "damaged.h5"
