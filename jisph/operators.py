@@ -178,7 +178,9 @@ def interpolate(points: Array, r: Array, phi: Array, volume: Array, h: float, ma
     Brute force over all particles (P × N work): meant for a handful of probes.
     """
     d = points[:, None, :] - r[None, :, :]
-    dist = jnp.sqrt(jnp.sum(d * d, axis=-1))
+    d2 = jnp.sum(d * d, axis=-1)
+    # double where: a particle exactly at a probe point must not give NaN cotangents
+    dist = jnp.where(d2 > 0, jnp.sqrt(jnp.where(d2 > 0, d2, 1.0)), 0.0)
     wv = kernel.w(dist, h) * jnp.where(mask, volume, 0.0)[None, :]
     den = jnp.sum(wv, axis=1)
     return jnp.sum(wv * phi[None, :], axis=1) / jnp.where(den > 0, den, 1.0)

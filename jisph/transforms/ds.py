@@ -21,8 +21,15 @@ class DSResult(NamedTuple):
     active_fraction: Array
 
 
+def _safe_sqrt(x: Array) -> Array:
+    """sqrt with a finite derivative at 0 (the double-where trick): padding slots and
+    coincident particles would otherwise give NaN cotangents under jax.grad."""
+    ok = x > 0
+    return jnp.where(ok, jnp.sqrt(jnp.where(ok, x, 1.0)), 0.0)
+
+
 def _unit(v: Array) -> tuple[Array, Array]:
-    n = jnp.sqrt(jnp.sum(v * v, axis=-1))
+    n = _safe_sqrt(jnp.sum(v * v, axis=-1))
     return v / jnp.where(n > 0, n, 1.0)[..., None], n
 
 
@@ -51,7 +58,7 @@ def dynamic_stabilizer(
     n = r.shape[0]
     real = j < n
     rji = gather(r, j) - r[:, None, :]
-    dist = jnp.sqrt(jnp.sum(rji * rji, axis=-1))
+    dist = _safe_sqrt(jnp.sum(rji * rji, axis=-1))
     dij = alpha * 0.5 * (d0[:, None] + gather(d0, j))
 
     if direction == "pre_corrector":
@@ -70,7 +77,7 @@ def dynamic_stabilizer(
     r_par = jnp.sum(rji * e, axis=-1)
     r_perp = rji - r_par[..., None] * e
     perp2 = jnp.sum(r_perp * r_perp, axis=-1)
-    root = jnp.sqrt(jnp.maximum(dij * dij - perp2, 0.0))
+    root = _safe_sqrt(jnp.maximum(dij * dij - perp2, 0.0))
     delta = root - r_par
     active = real & movable[:, None] & (dist < dij) & (delta > 0)
 
