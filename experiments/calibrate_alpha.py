@@ -3,8 +3,7 @@
 SPEC §10 / issue 5: fit α_ds with Adam (jisph.calibrate) so that the bottom-centre wall
 pressure of the training case matches the hydrostatic theory p = ρ0 g_d(t) H over the training
 window, then run every case (CASE1–4) forward at the start and at the fitted α_ds and report
-the RMSE against theory of both. MODEL3 (DS, standard gradient) by default; the scenes are
-translated off the coordinate origin (jisph.grad.translate_scene).
+the RMSE against theory of both. MODEL3 (DS, standard gradient) by default.
 
 What to expect (see the issue report): on a regular lattice at rest (CASE1, CASE3) no pair ever
 comes closer than α_ds·dx, DS never acts, the loss is exactly flat in α_ds and its gradient is
@@ -46,16 +45,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from jisph.calibrate import calibrate  # noqa: E402
 from jisph.driver import Simulation  # noqa: E402
-from jisph.grad import translate_scene  # noqa: E402
 from jisph.model import get_model  # noqa: E402
 from jisph.scenes import oscillating_gravity as og  # noqa: E402
 
 CASES = ("CASE1", "CASE2", "CASE3", "CASE4")
-OFFSET = (0.25, 0.25)
 
 
 def scene(model, case, geo):
-    return translate_scene(og.build(model=model, case=case, **geo), OFFSET)
+    return og.build(model=model, case=case, **geo)
 
 
 def evaluate(model, alpha, case, geo, t_end, dtype):

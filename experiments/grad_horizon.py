@@ -1,9 +1,9 @@
 """How far AD gradients through the solver agree with central differences, vs the horizon.
 
 Scene: oscillating gravity CASE4 (irregular, ε = 0.1), small tank (0.2 m × 0.05 m at dx = 1 cm,
-224 particles), MODEL3, fixed dt = 0.5 ms, float64, PCG tolerance 1e-12, translated off the
-origin (jisph.grad.translate_scene). Loss over a horizon of n steps: the mean squared error
-[Pa²] of the bottom-centre wall pressure against the hydrostatic theory over those n steps.
+224 particles), MODEL3, fixed dt = 0.5 ms, float64, PCG tolerance 1e-12. Loss over a
+horizon of n steps: the mean squared error [Pa²] of the bottom-centre wall pressure against
+the hydrostatic theory over those n steps.
 For each n, dL/dα_ds and dL/dκ by AD (one reverse pass through the scan with per-step
 jax.checkpoint and the implicit PPE adjoint) and by central differences with
 ε ∈ {1e-4, 1e-5, 1e-6, 1e-7}.
@@ -48,7 +48,7 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from jisph.driver import Simulation  # noqa: E402
-from jisph.grad import build_step, rollout, step_times, translate_scene  # noqa: E402
+from jisph.grad import build_step, rollout, step_times  # noqa: E402
 from jisph.model import MODEL3  # noqa: E402
 from jisph.scenes import oscillating_gravity as og  # noqa: E402
 
@@ -59,7 +59,7 @@ FIELDS = ("alpha_ds", "kappa")
 def make_sim(dt: float) -> Simulation:
     sc = og.build(model=MODEL3, case="CASE4", dx=0.01, width=0.2, depth=0.05, dt=dt)
     sc = dataclasses.replace(sc, physics=dataclasses.replace(sc.physics, cg_tol=1e-12))
-    return Simulation(translate_scene(sc, (0.25, 0.25)), MODEL3)
+    return Simulation(sc, MODEL3)
 
 
 def weighted_loss(sim: Simulation, n_max: int, checkpoint_every: int = 1):

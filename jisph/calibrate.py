@@ -23,6 +23,7 @@ from __future__ import annotations
 import time as _time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 
 import jax
 import jax.numpy as jnp
@@ -58,28 +59,37 @@ def from_unconstrained(name: str, z):
     return lo + (hi - lo) * jax.nn.sigmoid(z)
 
 
-def probe_history(sim, params: ModelParams, *, n_steps: int, probe: str = "wall") -> np.ndarray:
-    """The (n_steps,) pressure history [Pa] of ``probe`` in a fixed-step run at ``params``.
+def probe_history(
+    sim, params: ModelParams, *, n_steps: int, probe: str | Sequence[str] = "wall"
+) -> np.ndarray:
+    """Pressure history [Pa] of ``probe`` in a fixed-step run at ``params``: (n_steps,) for
+    one probe name, (n_steps, P) for a sequence of P names.
 
     Raises RuntimeError if the neighbour list overflowed (allocate ``sim`` with more room).
     """
-    step = build_step(sim, probes=(probe,))
+    if hasattr(sim, "probe_history"):  # an Ensemble: (B, n_steps[, P])
+        return sim.probe_history(params, n_steps=n_steps, probe=probe)
+    names = (probe,) if isinstance(probe, str) else tuple(probe)
+    step = build_step(sim, probes=names)
     params = jax.tree_util.tree_map(lambda v: jnp.asarray(v, sim.dtype), params)
 
     @jax.jit
     def run(p):
         _, nb, _, pv = rollout(step, sim.initial_state(), sim.nbrs, p, n_steps,
                                checkpoint_every=0)
-        return pv[:, 0], nb.did_buffer_overflow
+        return pv, nb.did_buffer_overflow
 
     hist, overflow = run(params)
     if bool(overflow):
         raise RuntimeError("neighbour list overflowed during the run: rebuild the simulation "
                            "with a larger capacity_multiplier")
-    return np.asarray(hist)
+    hist = np.asarray(hist)
+    return hist[:, 0] if isinstance(probe, str) else hist
 
 
-def twin_target(sim, alpha_ds: float, *, n_steps: int, probe: str = "wall") -> np.ndarray:
+def twin_target(
+    sim, alpha_ds: float, *, n_steps: int, probe: str | Sequence[str] = "wall"
+) -> np.ndarray:
     """Target history [Pa] for a twin experiment: the same run with α_ds = ``alpha_ds``."""
     params = sim.model.params._replace(alpha_ds=float(alpha_ds))
     return probe_history(sim, params, n_steps=n_steps, probe=probe)
@@ -92,7 +102,8 @@ class CalibrationResult:
     params: the best iterate (lowest loss) as ModelParams; loss: its loss [Pa²];
     history: per iteration ``loss`` [Pa²], one column per fitted field (its value) and
     ``grad_<field>`` (dloss/dθ [Pa² per unit θ]); initial_loss [Pa²]; times [s], target [Pa],
-    initial and fitted probe histories [Pa] (n_steps,); wall_seconds: total, compile included.
+    initial and fitted probe histories [Pa] ((n_steps,), or (n_steps, P) for P probes);
+    wall_seconds: total, compile included.
     """
 
     params: ModelParams
@@ -130,7 +141,7 @@ def calibrate(
     target: Callable[[np.ndarray], np.ndarray] | np.ndarray,
     *,
     n_steps: int,
-    probe: str = "wall",
+    probe: str | Sequence[str] = "wall",
     fit: Sequence[str] = ("alpha_ds",),
     init: dict[str, float] | None = None,
     learning_rate: float = 0.1,
@@ -143,10 +154,13 @@ def calibrate(
 ) -> CalibrationResult:
     """Fit ``fit`` (fields of :class:`~jisph.model.ModelParams`) by Adam on a probe MSE.
 
-    sim: a :class:`~jisph.driver.Simulation` whose scene has a fixed time step; target:
-    t [s] → p [Pa], or the (n_steps,) target pressures [Pa]; n_steps: horizon (steps);
-    probe: the scene probe compared; init: start values (default: the model's), e.g.
-    ``{"alpha_ds": 0.6}``; learning_rate → final_learning_rate: an exponential decay over
+    sim: a :class:`~jisph.driver.Simulation` whose scene has a fixed time step, or a
+    :class:`~jisph.ensemble.Ensemble` (the loss is then the mean over its members, see
+    :meth:`~jisph.ensemble.Ensemble.probe_loss`); target:
+    t [s] → p [Pa], or the target pressures [Pa] (see :func:`jisph.grad.make_probe_loss`);
+    n_steps: horizon (steps); probe: the scene probe compared, or several (the loss is then
+    the mean over steps and probes); init: start values (default: the model's), e.g.
+    ``{"alpha_ds": 0.6}``; learning_rate → final_learning_rate: a cosine decay over
     max_iters Adam steps, in the unconstrained (logit) coordinates; t_min: the loss window
     starts at t_min [s]; checkpoint_every: see :func:`jisph.grad.rollout`; tol: stop early
     once the loss is ≤ tol [Pa²]; callback(i, row) after each iteration.
@@ -175,15 +189,16 @@ def calibrate(
     def to_params(z):
         return base._replace(**{f: from_unconstrained(f, z[f]) for f in fit})
 
-    schedule = optax.exponential_decay(
-        learning_rate, transition_steps=max(max_iters - 1, 1),
-        decay_rate=final_learning_rate / learning_rate,
+    schedule = optax.cosine_decay_schedule(
+        learning_rate, decay_steps=max(max_iters - 1, 1),
+        alpha=final_learning_rate / learning_rate,
     )
     opt = optax.adam(schedule)
 
     def build():
-        loss = make_probe_loss(sim, target, n_steps=n_steps, probe=probe, t_min=t_min,
-                               checkpoint_every=checkpoint_every)
+        make = sim.probe_loss if hasattr(sim, "probe_loss") else partial(make_probe_loss, sim)
+        loss = make(target, n_steps=n_steps, probe=probe, t_min=t_min,
+                    checkpoint_every=checkpoint_every)
 
         def objective(z):
             return loss.fn(to_params(z))
@@ -214,8 +229,12 @@ def calibrate(
             reallocations += 1
             if reallocations > 5:
                 raise RuntimeError("neighbour list keeps overflowing during calibration")
-            extra = max(4, int(0.25 * sim.search.capacity(sim.nbrs)))
-            sim.nbrs = sim.search.allocate(sim.initial_state().particles.r, extra_capacity=extra)
+            if hasattr(sim, "set_extra_capacity"):  # an Ensemble
+                sim.set_extra_capacity(sim._extra + max(4, sim.template.max_occupancy // 4))
+            else:
+                extra = max(4, int(0.25 * sim.search.capacity(sim.nbrs)))
+                sim.nbrs = sim.search.allocate(sim.initial_state().particles.r,
+                                               extra_capacity=extra)
             loss, iterate = build()
             continue
         value = float(value)
@@ -228,8 +247,8 @@ def calibrate(
         if not (np.isfinite(value) and all(np.isfinite(float(g[f])) for f in fit)):
             raise RuntimeError(
                 f"non-finite loss or gradient at iteration {i} ({theta}): loss {value}, "
-                f"gradient {grads}. A particle exactly at a probe point or at the origin "
-                "gives NaN cotangents (see jisph.grad.translate_scene)"
+                f"gradient {grads}: look for a sqrt/division at 0 in the step's derivative "
+                "(a 0/0 where two particles coincide, say)"
             )
         if first_probe is None:
             first_probe = np.asarray(aux.probe)
@@ -291,9 +310,9 @@ def add_parser(sub) -> None:
     c.add_argument("--iters", type=int, default=40, help="Adam iterations (default 40)")
     c.add_argument("--lr", type=float, default=0.15, help="initial learning rate (logit units)")
     c.add_argument("--final-lr", type=float, default=0.005, help="final learning rate")
-    c.add_argument("--offset", default="0.25,0.25", metavar="DX,DY",
-                   help="rigid translation of the scene [m], keeping particles off the "
-                        "origin (see jisph.grad.translate_scene; default 0.25,0.25)")
+    c.add_argument("--offset", default="0,0", metavar="DX,DY",
+                   help="rigid translation of the scene [m] (jisph.grad.translate_scene; "
+                        "default 0,0)")
     c.add_argument("--dtype", default="float64", choices=["float32", "float64"])
     c.add_argument("--out", default="out/calibrate", help="output directory")
 
@@ -385,10 +404,16 @@ def plot_calibration(res: CalibrationResult, path):
         ax[1].plot(it, res.history[f], label=f)
     ax[1].set(xlabel="iteration", ylabel="value", title="parameters")
     ax[1].legend()
-    ax[2].plot(res.times, res.target, "k-", label="target")
-    ax[2].plot(res.times, res.initial_probe, "--", label="start")
-    ax[2].plot(res.times, res.fitted_probe, ":", label="fitted")
-    ax[2].set(xlabel="t [s]", ylabel="p [Pa]", title="probe")
+    def first(a):  # (n,) | (n, P) | (B, n) | (B, n, P) -> the first history
+        a = np.asarray(a)
+        if a.ndim == 3 or (a.ndim == 2 and a.shape[0] != len(res.times)):
+            a = a[0]
+        return a if a.ndim == 1 else a[:, 0]
+
+    ax[2].plot(res.times, first(res.target), "k-", label="target")
+    ax[2].plot(res.times, first(res.initial_probe), "--", label="start")
+    ax[2].plot(res.times, first(res.fitted_probe), ":", label="fitted")
+    ax[2].set(xlabel="t [s]", ylabel="p [Pa]", title="probe (the first one)")
     ax[2].legend()
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -18,6 +18,10 @@ rebuilds exactly when it would alone, and its result equals the single run to ro
 An overflow of the shared capacity in any member (checked on the host after every chunk)
 reallocates the template for all members and redoes the chunk.
 
+Calibration over layouts. :meth:`Ensemble.probe_loss` is the differentiable ensemble-mean
+probe loss (one vmapped rollout of every member, jax.checkpoint per step), which
+:func:`jisph.calibrate.calibrate` accepts in place of a single simulation's.
+
 Devices. With more than one device (``jax.devices()``), the batch is split over a 1-D
 :class:`jax.sharding.Mesh` (axis ``"batch"``) with ``jax.shard_map``: each device advances
 its own slice of members, with its own rebuild decision; nothing is communicated between
@@ -53,7 +57,7 @@ from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from jisph.driver import RunResult, Simulation, SimulationError
-from jisph.grad import build_step
+from jisph.grad import LossAux, ProbeLoss, build_step, rollout, step_times
 from jisph.model import MODEL1, Model, ModelParams
 from jisph.scenes.builder import Scene
 from jisph.state import SimState, StepInfo
@@ -174,6 +178,7 @@ class Ensemble:
         self._threshold_sq = (0.99 * 0.5 * self.search.skin) ** 2
         self._extra = 0
         self.template = self._allocate_template()
+        self.nbrs = None  # the batched lists at the end of the last run
         self._chunks: dict = {}
 
     @classmethod
@@ -288,6 +293,102 @@ class Ensemble:
     def initial_state(self) -> SimState:
         """The stacked (padded) initial states, (B_padded, …) leaves."""
         return _stack([m.initial_state() for m in self._members])
+
+    # -- differentiable ensemble losses (calibration over layouts) --------------------------
+
+    def _rollout_fn(self, probes: tuple[str, ...], n_steps: int, checkpoint_every: int):
+        step = build_step(self.sim, probes=probes, neighbour_update=self._neighbour_update)
+        state0 = _stack([m.initial_state() for m in self.sims])
+        nbrs0 = jax.jit(partial(self._member_lists, self.template))(state0.particles.r)
+
+        def member(st, nb, params):
+            return rollout(step, st, nb, params, n_steps, checkpoint_every=checkpoint_every)
+
+        def run(params):
+            return jax.vmap(member, in_axes=(0, 0, None), axis_name=MEMBER)(state0, nbrs0,
+                                                                           params)
+
+        return run
+
+    def probe_history(self, params: ModelParams, *, n_steps: int,
+                      probe: str | Sequence[str] = "wall") -> np.ndarray:
+        """(B, n_steps) pressure history [Pa] of ``probe`` per member ((B, n_steps, P) for a
+        sequence of P probe names), at ``params``, fixed time step, one device."""
+        names = (probe,) if isinstance(probe, str) else tuple(probe)
+        run = self._rollout_fn(names, n_steps, 0)
+        params = jax.tree_util.tree_map(lambda v: jnp.asarray(v, self.dtype), params)
+        _, nb, _, pv = jax.jit(run)(params)
+        if bool(np.any(np.asarray(nb.did_buffer_overflow))):
+            raise RuntimeError("shared neighbour list overflowed: set_extra_capacity(more)")
+        pv = np.asarray(pv)
+        return pv[..., 0] if isinstance(probe, str) else pv
+
+    def probe_loss(
+        self,
+        target: Callable[[np.ndarray], np.ndarray] | np.ndarray,
+        *,
+        n_steps: int,
+        probe: str | Sequence[str] = "wall",
+        t_min: float = 0.0,
+        checkpoint_every: int = 1,
+    ) -> ProbeLoss:
+        """The ensemble mean of :func:`jisph.grad.make_probe_loss` over the members [Pa²].
+
+        One vmapped, differentiable rollout of all B members (one device, not sharded).
+        target: t [s] → p [Pa] (the same for every member), or an array of shape (n_steps,),
+        (n_steps, P), (B, n_steps) or (B, n_steps, P) (e.g. :meth:`probe_history` of a twin).
+        A loss averaged over layouts is what a calibration on irregular layouts should fit
+        (one layout is one sample), and it is smoother in α_ds than any single member's.
+        """
+        dt = self.sim.scene.physics.dt
+        if dt is None:
+            raise ValueError("probe_loss needs a fixed time step (scene built with dt=...)")
+        single = isinstance(probe, str)
+        names = (probe,) if single else tuple(probe)
+        known = [p.name for p in self.scenes[0].probes]
+        missing = [p for p in names if p not in known]
+        if not names or missing:
+            raise ValueError(f"probe = {missing or probe!r} not among the scene's probes {known}")
+        n_steps, b, k = int(n_steps), self.size, len(names)
+        times = step_times(dt, n_steps)
+        tgt = np.asarray(target(times) if callable(target) else target, dtype=np.float64)
+        if single and tgt.ndim >= 1 and tgt.shape[-1] == n_steps:
+            tgt = tgt[..., None]
+        if tgt.shape == (n_steps,):
+            tgt = tgt[:, None]
+        if tgt.shape in ((n_steps, 1), (n_steps, k)):
+            tgt = np.broadcast_to(tgt, (b, n_steps, k))
+        elif tgt.shape == (b, n_steps, 1):
+            tgt = np.broadcast_to(tgt, (b, n_steps, k))
+        if tgt.shape != (b, n_steps, k):
+            raise ValueError(f"target has shape {tgt.shape}; expected (n_steps,), "
+                             f"(n_steps, P), (B, n_steps) or (B, n_steps, P) with "
+                             f"B = {b}, n_steps = {n_steps}, P = {k}")
+        w = (times >= t_min - 1e-12 * dt).astype(np.float64)
+        if not np.any(w):
+            raise ValueError(f"t_min = {t_min} s leaves no step in the window")
+        w = w / (w.sum() * k * b)
+        run = self._rollout_fn(names, n_steps, checkpoint_every)
+        tgt_j = jnp.asarray(tgt, self.dtype)
+        w_j = jnp.asarray(w, self.dtype)
+        dtype = self.dtype
+
+        def fn(params):
+            params = jax.tree_util.tree_map(lambda v: jnp.asarray(v, dtype), params)
+            _, nb, infos, pv = run(params)
+            loss = jnp.sum(w_j[None, :, None] * (pv - tgt_j) ** 2)
+            aux = LossAux(
+                probe=pv[..., 0] if single else pv,
+                t=infos.t[0],
+                overflow=jnp.any(nb.did_buffer_overflow.astype(bool)),
+                cg_converged=jnp.all(infos.cg_converged),
+                ds_active_fraction=jnp.mean(infos.ds_active_fraction, axis=0),
+            )
+            return loss, aux
+
+        tgt_out = tgt[..., 0] if single else tgt
+        return ProbeLoss(fn=fn, times=times, target=np.asarray(tgt_out), weights=w,
+                         probe=probe if single else names)
 
     # -- running ---------------------------------------------------------------------------
 

@@ -28,7 +28,7 @@ What is differentiable, and what is not:
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
 import jax
@@ -50,6 +50,7 @@ __all__ = [
     "rollout",
     "step_times",
     "translate_scene",
+    "with_particle_probes",
 ]
 
 
@@ -57,11 +58,10 @@ def translate_scene(scene: Scene, offset: tuple[float, float]) -> Scene:
     """The same scene moved rigidly by ``offset`` [m] (positions, domain and point probes).
 
     The physics is translation invariant (gravity is uniform), so the probe histories agree
-    to round-off. Use it to keep every particle off the coordinate origin when
-    differentiating: a particle at exactly (0, 0) (the bottom-left wall corner of the tank
-    scenes) gets NaN cotangents from ``transforms/ds.py``, whose padding slots gather zero
-    vectors and take ``sqrt(0)`` (``|0 − r_i|`` for r_i = 0), and DS then leaks them into
-    its fluid neighbours. See tests/test_grad.py::test_grad_finite_at_origin.
+    to round-off. (Before commit 9db8dc5 a particle at exactly (0, 0), the bottom-left wall
+    corner of the tank scenes, got NaN cotangents from the DS padding slots, and moving the
+    scene off the origin was the workaround; tests/test_grad.py::test_grad_finite_at_origin
+    guards the fix.)
     """
     off = np.asarray(offset, dtype=np.float64).reshape(2)
     probes = tuple(
@@ -180,7 +180,8 @@ def step_times(dt: float, n_steps: int, t0: float = 0.0) -> np.ndarray:
 class LossAux(NamedTuple):
     """What a probe loss returns beside its value.
 
-    probe: (n_steps,) probe pressure history [Pa]; t: (n_steps,) times [s];
+    probe: (n_steps,) probe pressure history [Pa] ((n_steps, P) for several probes);
+    t: (n_steps,) times [s];
     overflow: neighbour-list overflow flag (True: the result is invalid, reallocate);
     cg_converged: every PCG solve met its tolerance; ds_active_fraction: (n_steps,) DS
     active pair fraction (its changes mark where the loss has kinks in alpha_ds).
@@ -200,7 +201,7 @@ class ProbeLoss(NamedTuple):
     times: np.ndarray
     target: np.ndarray
     weights: np.ndarray
-    probe: str
+    probe: str | tuple[str, ...]
 
 
 def make_probe_loss(
@@ -208,20 +209,22 @@ def make_probe_loss(
     target: Callable[[np.ndarray], np.ndarray] | np.ndarray,
     *,
     n_steps: int,
-    probe: str = "wall",
+    probe: str | Sequence[str] = "wall",
     t_min: float = 0.0,
     checkpoint_every: int = 1,
     state: SimState | None = None,
     nbrs=None,
 ) -> ProbeLoss:
-    """Loss(params) = mean over steps with t ≥ t_min of (p_probe(t) − target(t))² [Pa²].
+    """Loss(params) = mean over steps with t ≥ t_min (and over probes) of (p − target)² [Pa²].
 
     sim: a :class:`~jisph.driver.Simulation` with a *fixed* time step (``scene.physics.dt``),
     so that the step times do not depend on the parameters and the target can be evaluated
-    once on the host. target: t [s] → pressure [Pa] (e.g. ``scene.theory["wall"]``), or an
-    array of the (n_steps,) target pressures [Pa]. probe: a probe name of the scene.
-    checkpoint_every: see :func:`rollout`. state, nbrs: start (default: the scene's initial
-    state and the simulation's list).
+    once on the host. probe: a probe name of the scene, or several (a pressure-field loss;
+    see :func:`with_particle_probes`). target: t [s] → pressure [Pa] (e.g.
+    ``scene.theory["wall"]``; for several probes it may return (n_steps,) — the same target
+    for all — or (n_steps, P)), or the target pressures [Pa] as an (n_steps,) or
+    (n_steps, P) array. checkpoint_every: see :func:`rollout`. state, nbrs: start (default:
+    the scene's initial state and the simulation's list).
 
     Returns a :class:`ProbeLoss`; ``fn(params) -> (loss, LossAux)`` is pure and jittable,
     for ``jax.value_and_grad(fn, has_aux=True)``. It does not check the overflow flag: the
@@ -233,9 +236,11 @@ def make_probe_loss(
             "make_probe_loss needs a fixed time step (scene built with dt=...): with the "
             "adaptive step the probe times would depend on the parameters"
         )
+    probes = (probe,) if isinstance(probe, str) else tuple(probe)
     names = [p.name for p in sim.scene.probes]
-    if probe not in names:
-        raise ValueError(f"probe = {probe!r} is not one of the scene's probes {names}")
+    missing = [p for p in probes if p not in names]
+    if not probes or missing:
+        raise ValueError(f"probe = {missing or probe!r} not among the scene's probes {names}")
     n_steps = int(n_steps)
     t0 = 0.0 if state is None else float(state.t)
     times = step_times(dt, n_steps, t0)
@@ -243,28 +248,31 @@ def make_probe_loss(
         tgt = np.asarray(target(times), dtype=np.float64)
     else:
         tgt = np.asarray(target, dtype=np.float64)
-    if tgt.shape != (n_steps,):
-        raise ValueError(f"target has shape {tgt.shape}, expected ({n_steps},)")
+    if tgt.shape == (n_steps,):
+        tgt = np.repeat(tgt[:, None], len(probes), axis=1)
+    if tgt.shape != (n_steps, len(probes)):
+        raise ValueError(f"target has shape {tgt.shape}, expected ({n_steps},) or "
+                         f"({n_steps}, {len(probes)})")
     w = (times >= t_min - 1e-12 * dt).astype(np.float64)
     if not np.any(w):
         raise ValueError(f"t_min = {t_min} s leaves no step in the window (t ≤ {times[-1]:.4g} s)")
-    w = w / w.sum()
-    step = build_step(sim, probes=(probe,))
+    w = w / (w.sum() * len(probes))
+    step = build_step(sim, probes=probes)
     state0 = sim.initial_state() if state is None else state
     nbrs0 = sim.nbrs if nbrs is None else nbrs
     dtype = sim.dtype
     tgt_j = jnp.asarray(tgt, dtype)
     w_j = jnp.asarray(w, dtype)
+    single = isinstance(probe, str)
 
     def fn(params: ModelParams):
         params = jax.tree_util.tree_map(lambda v: jnp.asarray(v, dtype), params)
         _, nb, infos, pvals = rollout(
             step, state0, nbrs0, params, n_steps, checkpoint_every=checkpoint_every
         )
-        pr = pvals[:, 0]
-        loss = jnp.sum(w_j * (pr - tgt_j) ** 2)
+        loss = jnp.sum(w_j[:, None] * (pvals - tgt_j) ** 2)
         aux = LossAux(
-            probe=pr,
+            probe=pvals[:, 0] if single else pvals,
             t=infos.t,
             overflow=nb.did_buffer_overflow.astype(bool),
             cg_converged=jnp.all(infos.cg_converged),
@@ -272,7 +280,26 @@ def make_probe_loss(
         )
         return loss, aux
 
-    return ProbeLoss(fn=fn, times=times, target=tgt, weights=w, probe=probe)
+    return ProbeLoss(fn=fn, times=times, target=tgt[:, 0] if single else tgt, weights=w,
+                     probe=probe if single else probes)
+
+
+def with_particle_probes(scene: Scene, indices, prefix: str = "p") -> tuple[Scene, tuple]:
+    """The scene with a particle probe ``f"{prefix}{i}"`` added for every index i.
+
+    Returns (scene, names). A loss over many probes (a pressure field rather than one
+    point) averages out the pair-by-pair switching of DS and makes the loss in α_ds far
+    smoother; see tests/test_calibrate.py.
+    """
+    from jisph.step import Probe
+
+    idx = [int(i) for i in np.asarray(indices).ravel()]
+    new = tuple(Probe(name=f"{prefix}{i}", index=i) for i in idx)
+    names = tuple(p.name for p in new)
+    clash = set(names) & {p.name for p in scene.probes}
+    if clash:
+        raise ValueError(f"probe names {sorted(clash)} already exist")
+    return dataclasses.replace(scene, probes=scene.probes + new), names
 
 
 def central_difference(

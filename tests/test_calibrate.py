@@ -1,13 +1,20 @@
 """Calibration of α_ds with optax (issue 5, SPEC §10): a twin experiment and the CLI.
 
-Twin scene: the oscillating-gravity tank, CASE4, 0.2 m × 0.05 m at dx = 1 cm (224 particles),
-MODEL3, fixed dt = 0.5 ms, float64, translated off the origin (jisph.grad.translate_scene).
-The layout jitter is ε = 0.25, not the paper's 0.1: DS acts only on pairs closer than α_ds·dx,
-and with ε = 0.1 no pair is ever closer than ~0.83 dx, so the loss is exactly flat (zero
-gradient) from α = 0.6 up to there and no gradient method can leave the start. With ε = 0.25
-pairs start as close as ~0.6 dx. The horizon is 5 steps: over longer horizons the response to
-α decorrelates (the loss becomes rough, with local minima); over 5 steps it falls
-monotonically from 0.6 to the cusp at 0.85 (scanned in steps of 0.01).
+Twin: the oscillating-gravity tank, CASE4, 0.2 m × 0.05 m at dx = 1 cm (224 particles),
+MODEL3, fixed dt = 0.5 ms, float64; target = the same runs at α_ds = 0.85; start 0.6;
+recovered within ±0.01.
+
+Why this set-up (each choice measured on loss scans in α_ds in steps of 0.0125):
+- layout jitter ε = 0.3, not the paper's 0.1: DS acts only on pairs closer than α_ds·dx. With
+  ε = 0.1 no pair is ever closer than ~0.83 dx: the loss is exactly flat (zero gradient) from
+  0.6 up to there and no gradient method can leave the start. With ε = 0.25 only a handful of
+  pairs act near 0.6 and their effect has a random sign: the loss has small bumps there and
+  Adam walked the wrong way (to 0.56) in some layouts. ε = 0.3 gives enough pairs below 0.6 dx.
+- the loss is the pressure *field* (every fluid and wall particle, 134 probes), averaged over
+  an ensemble of 3 layouts (seeds 0–2; Ensemble.probe_loss): one particle's pressure responds
+  to the pair-by-pair switching of DS, the field averaged over layouts follows the trend.
+  (The single bottom probe: best 0.839 over the same 40 iterations.)
+- a horizon of 5 steps: over longer horizons the response to α decorrelates (chaos).
 """
 
 import jax.numpy as jnp
@@ -21,29 +28,40 @@ from jisph.calibrate import (
     twin_target,
 )
 from jisph.driver import Simulation
-from jisph.grad import translate_scene
+from jisph.ensemble import Ensemble
+from jisph.grad import with_particle_probes
 from jisph.model import MODEL3
 from jisph.scenes import oscillating_gravity as og
+from jisph.state import Kind
 
-TWIN = dict(case="CASE4", dx=0.01, width=0.2, depth=0.05, dt=5e-4, jitter=0.25)
+TWIN = dict(case="CASE4", dx=0.01, width=0.2, depth=0.05, dt=5e-4, jitter=0.3)
+N_STEPS = 5
 
 
-def twin_sim():
-    return Simulation(translate_scene(og.build(model=MODEL3, **TWIN), (0.25, 0.25)), MODEL3)
+def field_probes(scene):
+    scene, names = with_particle_probes(scene, np.flatnonzero(scene.kind != Kind.DUMMY))
+    return scene, names
 
 
 def test_twin_experiment_recovers_alpha():
-    sim = twin_sim()
-    n = 5
-    target = twin_target(sim, 0.85, n_steps=n)
-    res = calibrate(sim, target, n_steps=n, init={"alpha_ds": 0.6}, learning_rate=0.15,
-                    final_learning_rate=0.005, max_iters=40)
+    names = field_probes(og.build(model=MODEL3, **TWIN))[1]
+    ens = Ensemble.from_seeds(og.build, [0, 1, 2], MODEL3,
+                              transform=lambda s: field_probes(s)[0], **TWIN)
+    target = twin_target(ens, 0.85, n_steps=N_STEPS, probe=names)
+    assert target.shape == (3, N_STEPS, len(names))
+    res = calibrate(ens, target, n_steps=N_STEPS, probe=names, init={"alpha_ds": 0.6},
+                    learning_rate=0.15, final_learning_rate=0.005, max_iters=40)
+    path = np.round(res.history["alpha_ds"], 4)
     assert res.history["alpha_ds"][0] == pytest.approx(0.6)
-    assert abs(res.value("alpha_ds") - 0.85) <= 0.01, res.history["alpha_ds"]
-    assert res.loss < 1e-2 * res.initial_loss
+    assert abs(res.value("alpha_ds") - 0.85) <= 0.01, path
+    assert res.loss < 1e-2 * res.initial_loss, path
     before, after = res.rmse()
     assert after < before
     assert np.all(np.isfinite(res.history["grad_alpha_ds"]))
+
+
+def twin_sim():
+    return Simulation(og.build(model=MODEL3, **TWIN), MODEL3)
 
 
 def test_unconstrained_round_trip():
@@ -73,7 +91,7 @@ def test_cli_calibrate(tmp_path, capsys):
     from jisph.cli import main
 
     rc = main(["calibrate", "oscillating-gravity", "--case", "CASE4", "--dx", "0.01",
-               "--width", "0.2", "--depth", "0.05", "--jitter", "0.25", "--dt", "5e-4",
+               "--width", "0.2", "--depth", "0.05", "--jitter", "0.3", "--dt", "5e-4",
                "--steps", "3", "--iters", "2", "--twin", "0.85", "--out", str(tmp_path)])
     assert rc == 0
     for f in ("loss.csv", "result.json", "calibration.png"):

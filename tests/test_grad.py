@@ -3,8 +3,8 @@
 Scene: the oscillating-gravity tank, CASE4 (irregular layout, ε = 0.1), shrunk to 0.2 m × 0.05 m
 at dx = 1 cm (224 particles), MODEL3 (DS on), fixed dt = 0.5 ms, 50 steps, float64, PCG tolerance
 1e-12 (so that solver noise in the finite differences stays far below the 1e-3 tolerance).
-The tank is translated by (0.25, 0.25) m, which changes no physics: see
-:func:`jisph.grad.translate_scene` and :func:`test_grad_finite_at_origin` for why.
+The tank's bottom-left wall particle sits at exactly (0, 0): test_grad_finite_at_origin and
+test_interpolated_probe_grad_finite guard the safe square roots that keep its cotangents finite.
 
 Choosing the finite-difference step. The loss is piecewise smooth in α_ds: a kink wherever a
 pair switches in or out of DS at some step. Over 50 steps the kinks are ~1e-5 apart in α
@@ -30,10 +30,9 @@ from jisph.scenes import oscillating_gravity as og
 N_STEPS = 50
 
 
-def small_tank(model=MODEL3, *, translate=True, cg_tol=1e-12, **kw):
+def small_tank(model=MODEL3, *, cg_tol=1e-12, **kw):
     sc = og.build(model=model, case="CASE4", dx=0.01, width=0.2, depth=0.05, dt=5e-4, **kw)
-    sc = dataclasses.replace(sc, physics=dataclasses.replace(sc.physics, cg_tol=cg_tol))
-    return translate_scene(sc, (0.25, 0.25)) if translate else sc
+    return dataclasses.replace(sc, physics=dataclasses.replace(sc.physics, cg_tol=cg_tol))
 
 
 @pytest.fixture(scope="module")
@@ -84,6 +83,20 @@ def _toy_step(state, nbrs, params):
     return (x, t + 1.0), nbrs, info, x[:2]
 
 
+def test_translate_scene():
+    sc = small_tank()
+    moved = translate_scene(sc, (0.25, -0.5))
+    np.testing.assert_allclose(moved.r - sc.r, np.broadcast_to([0.25, -0.5], sc.r.shape))
+    np.testing.assert_allclose(np.subtract(moved.lower, sc.lower), [0.25, -0.5])
+    np.testing.assert_allclose(np.subtract(moved.upper, sc.upper), [0.25, -0.5])
+    pts = {p.name: p for p in moved.probes}
+    for p in sc.probes:
+        if p.point is None:
+            assert pts[p.name].index == p.index
+        else:
+            np.testing.assert_allclose(np.subtract(pts[p.name].point, p.point), [0.25, -0.5])
+
+
 @pytest.mark.parametrize("n_steps", [7])
 def test_checkpoint_modes_agree(n_steps):
     """No remat, per-step remat and blocks of k (with a remainder) give the same values and
@@ -104,15 +117,13 @@ def test_checkpoint_modes_agree(n_steps):
         np.testing.assert_allclose(g.kappa, ref_g.kappa, rtol=1e-12)
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "transforms/ds.py takes sqrt(0) for the padding slots of a particle at exactly (0, 0): "
-    "NaN cotangents (fix: a double-where safe norm in _unit, the pair distance and the root)"))
 def test_grad_finite_at_origin():
-    """The untranslated tank has its bottom-left wall particle at (0, 0)."""
+    """The tank has its bottom-left wall particle at (0, 0): DS's padding slots gather zero
+    vectors there, |0 − r_i| = 0, and a plain sqrt gave NaN cotangents (fixed in 9db8dc5)."""
     from jisph.state import Kind
     from jisph.transforms import dynamic_stabilizer
 
-    sc = small_tank(translate=False)
+    sc = small_tank()
     assert np.any(np.all(sc.r == 0.0, axis=1))
     sim = Simulation(sc, MODEL3)
     r = sim.particles.r
@@ -125,5 +136,20 @@ def test_grad_finite_at_origin():
             d0=jnp.full(n, 0.01), dt=5e-4, alpha=0.85, cutoff=0.026,
         )
         return jnp.sum(res.r)
+
+    assert bool(jnp.all(jnp.isfinite(jax.grad(f)(r))))
+
+
+def test_interpolated_probe_grad_finite():
+    """A particle exactly at a probe point (the bottom-centre wall particle sits on the
+    'interp' point of the tank scenes) must not give NaN cotangents (fixed in 9db8dc5)."""
+    from jisph import operators as ops
+
+    pts = jnp.asarray([[0.1, 0.0]])
+    r = jnp.asarray([[0.1, 0.0], [0.11, 0.0]])
+
+    def f(r):
+        return ops.interpolate(pts, r, jnp.asarray([1.0, 2.0]), jnp.full(2, 1e-4), 0.013,
+                               jnp.ones(2, bool))[0]
 
     assert bool(jnp.all(jnp.isfinite(jax.grad(f)(r))))
