@@ -319,7 +319,6 @@ def add_parser(sub) -> None:
 
 def cli_main(args) -> int:
     """Run ``jisph calibrate`` from parsed arguments."""
-    import inspect
     import json
     from pathlib import Path
 
@@ -328,20 +327,13 @@ def cli_main(args) -> int:
     from jisph.driver import Simulation
     from jisph.grad import translate_scene
     from jisph.model import get_model
-    from jisph.scenes import get_scene
+    from jisph.scenes import build_scene
 
     model = get_model(args.model)
     if not model.ds:
         raise ValueError(f"model {model.name} has no DS: alpha_ds does nothing to calibrate")
-    build = get_scene(args.scene)
-    kwargs = {"model": model}
-    for k in ("case", "dx", "width", "depth", "jitter", "seed", "dt"):
-        v = getattr(args, k)
-        if v is not None:
-            if k not in inspect.signature(build).parameters:
-                raise ValueError(f"--{k} does not apply to scene {args.scene!r}")
-            kwargs[k] = v
-    scene = build(**kwargs)
+    opts = ("case", "dx", "width", "depth", "jitter", "seed", "dt")
+    scene = build_scene(args.scene, model, **{k: getattr(args, k) for k in opts})
     off = tuple(float(v) for v in str(args.offset).split(","))
     if len(off) != 2:
         raise ValueError(f"--offset {args.offset!r}: give two numbers DX,DY")

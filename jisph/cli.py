@@ -102,22 +102,16 @@ def _run(args) -> int:
     from jisph.driver import Simulation
     from jisph.model import get_model
     from jisph.plotting import plot_probes
-    from jisph.scenes import get_scene
+    from jisph.scenes import build_scene
 
     if isinstance(args.model, dict):
         opts = dict(args.model)
         model = get_model(opts.pop("name", "MODEL1"), **opts)
     else:
         model = get_model(args.model)
-    build = get_scene(args.scene)
-    kwargs = {"model": model}
-    for k in ("dx", "case", "width", "depth"):
-        v = getattr(args, k)
-        if v is not None:
-            if k not in inspect.signature(build).parameters:
-                raise ValueError(f"--{k} does not apply to scene {args.scene!r}")
-            kwargs[k] = v
-    scene = build(**kwargs)
+    scene = build_scene(
+        args.scene, model, **{k: getattr(args, k) for k in ("dx", "case", "width", "depth")}
+    )
     out = Path(args.out)
     sim = Simulation(scene, model, dtype=args.dtype)
     print(scene.summary())

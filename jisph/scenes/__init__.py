@@ -21,4 +21,22 @@ def get_scene(name: str) -> Callable[..., Scene]:
     return SCENES[name]
 
 
-__all__ = ["SCENES", "Scene", "SceneBuilder", "constant_gravity", "get_scene", "lattice"]
+def build_scene(name: str, model, **options) -> Scene:
+    """Build a registered scene; options that are None are left at the scene's default, and an
+    option the scene does not take is an error naming it (used by the CLI subcommands)."""
+    import inspect
+
+    build = get_scene(name)
+    params = inspect.signature(build).parameters
+    kwargs = {"model": model}
+    for k, v in options.items():
+        if v is None:
+            continue
+        if k not in params:
+            raise ValueError(f"--{k.replace('_', '-')} does not apply to scene {name!r}")
+        kwargs[k] = v
+    return build(**kwargs)
+
+
+__all__ = [
+    "build_scene","SCENES", "Scene", "SceneBuilder", "constant_gravity", "get_scene", "lattice"]
