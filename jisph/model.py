@@ -64,6 +64,8 @@ class Model:
         added to the wall's; default) or ``"plain"`` (dummy columns dropped), see ppe.System.
     courant: C_u in Δt = C_u dx / max|u| (SPEC §4), in (0, 1].
     clamp_negative: clamp negative pressure to 0 after the solve (off by default).
+    shifting: Fickian particle-shifting coefficient A (Lind et al. 2012) applied after the
+        corrector and DS, in [0, 100]; 0 (default, the paper's method) switches it off.
     """
 
     name: str = "custom"
@@ -82,6 +84,7 @@ class Model:
     wall_rows: str = "lumped"
     courant: float = 0.1
     clamp_negative: bool = False
+    shifting: float = 0.0
 
     def __post_init__(self):
         _check_choice("gradient", self.gradient, GRADIENTS)
@@ -98,6 +101,7 @@ class Model:
             _check_range("surface_divr", self.surface_divr, 0.0, 2.0, lo_open=True)
         _check_range("det_min", self.det_min, 0.0, 1.0, hi_open=True)
         _check_range("courant", self.courant, 0.0, 1.0, lo_open=True)
+        _check_range("shifting", self.shifting, 0.0, 100.0)
         if self.ds and self.courant > 1.0 - self.alpha_ds:
             # SPEC §4: ordinary motion must not trigger DS.
             raise ValueError(

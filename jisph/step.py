@@ -24,6 +24,7 @@ from jisph.model import Model, ModelParams
 from jisph.neighbours import NeighbourSearch
 from jisph.state import Kind, Particles, SimState, StepInfo
 from jisph.transforms import dynamic_stabilizer, gc_gradient, gc_renormalisation
+from jisph.transforms.shifting import particle_shift
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -282,6 +283,20 @@ def make_step(
                 direction=model.ds_direction,
             )
             r_new, u_new, ds_frac = res.r, res.u, res.active_fraction
+
+        if model.shifting > 0:
+            r_new = particle_shift(
+                r_new,
+                u_new,
+                pr=ops.make_pairs(r_new, nbrs.idx, h),
+                volume=vol,
+                surface=surface,
+                movable=fluid,
+                h=h,
+                dt=dt,
+                coefficient=model.shifting,
+                max_shift=0.1 * dx,
+            )
 
         new = Particles(
             r=r_new, u=u_new, p=p_new, rho=rho_s, m=pn.m, kind=pn.kind, d0=pn.d0, surface=surface
