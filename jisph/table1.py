@@ -64,6 +64,7 @@ def run_case(
         row["rmse_probe"] = res.rmse("interp", scene.theory["interp"])
         row["steps"] = res.steps
         row["cg_mean"] = float(np.mean(res.info["cg_iters"]))
+        row["cg_failures"] = res.cg_failures
         row["min_det_m"] = float(np.min(res.info["min_det_m"]))
         row["max_speed"] = float(np.max(res.info["max_speed"]))
         row["ds_active_mean"] = float(np.mean(res.info["ds_active_fraction"]))
