@@ -27,16 +27,14 @@ def particle_shift(
 ) -> Array:
     """r + δr with δr = −A h |u_i| Δt ∇C_i, ∇C_i = Σ_j V_j ∇_iW_ij (Lind et al. 2012 eq. 10).
 
-    Surface particles shift only along the surface (normal n = −∇C/|∇C| removed); |δr| is
-    capped at ``max_shift`` [m]; particles that are not ``movable`` stay put.
+    Surface particles do not shift: Lind et al. keep only the tangential part there, and with the
+    normal taken from ∇C itself that part is zero. |δr| is capped at ``max_shift`` [m];
+    particles that are not ``movable`` stay put.
     """
     grad_c = jnp.sum(gather(volume, pr.j)[..., None] * grad_w(pr), axis=1)
     speed = jnp.sqrt(jnp.sum(u * u, axis=1))
     dr = -(coefficient * h * dt) * speed[:, None] * grad_c
-    gnorm2 = jnp.sum(grad_c * grad_c, axis=1)
-    n = grad_c / jnp.sqrt(jnp.where(gnorm2 > 0, gnorm2, 1.0))[:, None]
-    tangential = dr - jnp.sum(dr * n, axis=1)[:, None] * n
-    dr = jnp.where(surface[:, None], tangential, dr)
+    dr = jnp.where(surface[:, None], 0.0, dr)
     mag2 = jnp.sum(dr * dr, axis=1)
     mag = jnp.sqrt(jnp.where(mag2 > 0, mag2, 1.0))
     scale = jnp.where(mag2 > max_shift**2, max_shift / mag, 1.0)
