@@ -70,6 +70,16 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--cases", default="CASE1,CASE2,CASE3,CASE4")
     rp.add_argument("--dtype", default="float64", choices=["float32", "float64"])
     rp.add_argument("--out", default="out/table1", help="output directory")
+    bp = sub.add_parser("bench", help="speed against accuracy: models × resolutions × dtypes")
+    bp.add_argument("--resolutions", default="10,20,40",
+                    help="H/dx of the tank and L/dx of the patch (default 10,20,40)")
+    bp.add_argument("--models", default="MODEL1,MODEL2,MODEL3,MODEL4")
+    bp.add_argument("--dtypes", default="float32,float64")
+    bp.add_argument("--scenes", default="oscillating-gravity,square-patch")
+    bp.add_argument("--t-og", type=float, default=0.2, help="tank window [s] (default 0.2)")
+    bp.add_argument("--t-omega", type=float, default=1.0, help="patch window in tω (default 1)")
+    bp.add_argument("--width", type=float, default=1.0, help="tank width [m] (default 1.0)")
+    bp.add_argument("--out", default="out/bench", help="output directory")
     from jisph.calibrate import add_parser as _add_calibrate
 
     _add_calibrate(sub)
@@ -158,6 +168,20 @@ def main(argv: list[str] | None = None) -> int:
             reproduce(Path(args.out), dx=args.dx, t_end=args.t_end,
                       models=args.models.split(","), cases=args.cases.split(","),
                       dtype=args.dtype)
+            return 0
+        if args.command == "bench":
+            import jax
+
+            jax.config.update("jax_enable_x64", True)
+            from jisph.bench import speed_accuracy
+
+            res = tuple(int(v) for v in args.resolutions.split(","))
+            if any(r < 4 for r in res):
+                raise ValueError(f"resolutions = {args.resolutions} must all be >= 4")
+            speed_accuracy(Path(args.out), models=tuple(args.models.split(",")),
+                           resolutions=res, dtypes=tuple(args.dtypes.split(",")),
+                           scenes=tuple(args.scenes.split(",")), t_og=args.t_og,
+                           t_omega=args.t_omega, width=args.width)
             return 0
         if args.command == "calibrate":
             from jisph.calibrate import cli_main
