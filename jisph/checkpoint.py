@@ -128,6 +128,9 @@ def save_checkpoint(
     writer: the run's open file, whose committed rows (or n_steps / n_snapshots) belong to
     ``state``. Raises OSError naming the path when it cannot be written.
     """
+    if state.body is not None:
+        # the rigid body's state is not part of the checkpoint format yet
+        raise NotImplementedError("checkpoints of scenes with a rigid body are not supported")
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     try:

@@ -139,10 +139,17 @@ class Simulation:
             )
 
     def initial_state(self) -> SimState:
+        body = None
+        if self.scene.body is not None:
+            from jisph.rigid import initial_body
+
+            on_body = self.scene.kind == Kind.BODY
+            body = initial_body(self.scene.body, self.scene.r[on_body], self.dtype)
         return SimState(
             particles=self.particles,
             t=jnp.asarray(0.0, self.dtype),
             step=jnp.asarray(0, jnp.int32),
+            body=body,
         )
 
     def make_step(self, t_end: float | None = None):
@@ -156,6 +163,7 @@ class Simulation:
             probes=s.probes,
             t_end=t_end,
             dtype=self.dtype,
+            body=s.body,
         )
 
     def chunk_fn(self, t_end: float, n_steps: int):

@@ -103,7 +103,7 @@ def build_step(
     return make_step(
         model=sim.model, physics=s.physics, search=sim.search, kind=s.kind,
         wall_of=s.wall_of, probes=chosen, t_end=t_end, dtype=sim.dtype,
-        neighbour_update=neighbour_update,
+        neighbour_update=neighbour_update, body=s.body,
     )
 
 

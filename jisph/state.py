@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from enum import IntEnum
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 from jax import Array
 
@@ -37,11 +37,13 @@ class Particles(NamedTuple):
 
 
 class SimState(NamedTuple):
-    """What the time loop carries: particles, simulated time [s] and step count."""
+    """What the time loop carries: particles, simulated time [s] and step count, and the rigid
+    body (a :class:`jisph.rigid.RigidBody`) in scenes that have one, else None."""
 
     particles: Particles
     t: Array
     step: Array
+    body: Any = None
 
 
 class StepInfo(NamedTuple):

@@ -19,7 +19,7 @@ import numpy as np
 from jax import Array
 
 from jisph import operators as ops
-from jisph import ppe
+from jisph import ppe, rigid
 from jisph.model import Model, ModelParams
 from jisph.neighbours import NeighbourSearch
 from jisph.state import Kind, Particles, SimState, StepInfo
@@ -63,11 +63,15 @@ class Physics:
 
 
 class Probe(NamedTuple):
-    """A pressure probe: at a particle (``index``) or kernel-interpolated at ``point`` [m]."""
+    """A pressure probe: at a particle (``index``) or kernel-interpolated at ``point`` [m];
+    or, with ``quantity`` one of :data:`jisph.rigid.BODY_QUANTITIES`, a rigid-body quantity
+    minus ``offset`` (e.g. the heave from equilibrium)."""
 
     name: str
     index: int | None = None
     point: tuple[float, float] | None = None
+    quantity: str = "pressure"
+    offset: float = 0.0
 
 
 def _default_tol(dtype) -> float:
@@ -85,6 +89,7 @@ def make_step(
     t_end: float | None = None,
     dtype=jnp.float64,
     neighbour_update: Callable | None = None,
+    body: rigid.BodySpec | None = None,
 ) -> Callable:
     """Build ``step(state, nbrs, params) -> (state, nbrs, info, probe_values)``.
 
@@ -93,6 +98,8 @@ def make_step(
     t_end: if given, the last step is shortened to land on it and later steps do nothing.
     neighbour_update: ``(r, nbrs) -> nbrs`` used instead of ``search.update`` (r unshifted,
     [m]); jisph.ensemble passes one that decides rebuild-or-not once for a vmapped batch.
+    body: the rigid body's static description, required when kind has BODY particles (then
+    ``state.body`` carries its traced state, see :mod:`jisph.rigid`).
     """
     kind = np.asarray(kind)
     update_nbrs = search.update if neighbour_update is None else neighbour_update
@@ -101,6 +108,22 @@ def make_step(
     dx = physics.dx
     has_walls = bool(np.any((kind == Kind.WALL) | (kind == Kind.DUMMY)))
     has_dummies = bool(np.any(kind == Kind.DUMMY))
+    # --- rigid body (SPEC §9.3): a moving wall; its outer layer (own wall_of) is in the PPE,
+    # its inner layers are dummies slaved to it. Built only when the scene has BODY particles.
+    body_np = kind == Kind.BODY
+    has_body = bool(np.any(body_np))
+    if has_body:
+        if body is None:
+            raise ValueError("body (a jisph.rigid.BodySpec) is required: kind has BODY particles")
+        if wall_of is None:
+            raise ValueError("wall_of is required when the scene has BODY particles")
+        body_dummy_np = body_np & (np.asarray(wall_of) != np.arange(len(kind)))
+        body_idx = jnp.asarray(np.flatnonzero(body_np))
+        has_walls = True
+        has_dummies = has_dummies or bool(np.any(body_dummy_np))
+    else:
+        body_dummy_np = np.zeros(len(kind), bool)
+    # --- end rigid body
     if has_dummies and wall_of is None:
         raise ValueError("wall_of is required when the scene has dummy particles")
     wall_of_j = jnp.asarray(wall_of if wall_of is not None else np.arange(len(kind)))
@@ -110,14 +133,27 @@ def make_step(
     fluid_np = kind == Kind.FLUID
     kind_j = jnp.asarray(kind, dtype=jnp.int32)
     fluid = jnp.asarray(fluid_np)
-    ppe_j = ppe.in_ppe(kind_j)
-    dummy = kind_j == Kind.DUMMY
-    boundary = (kind_j == Kind.WALL) | dummy
-    probe_idx = [p.index for p in probes if p.point is None]
-    probe_pts = [p.point for p in probes if p.point is not None]
-    order = [i for i, p in enumerate(probes) if p.point is None] + [
-        i for i, p in enumerate(probes) if p.point is not None
-    ]
+    ppe_j = ppe.in_ppe(kind_j) & ~jnp.asarray(body_dummy_np)
+    dummy = (kind_j == Kind.DUMMY) | jnp.asarray(body_dummy_np)
+    boundary = (kind_j == Kind.WALL) | dummy | jnp.asarray(body_np)
+    body_j = jnp.asarray(body_np)
+    body_probes = [p for p in probes if p.quantity != "pressure"]
+    if body_probes and not has_body:
+        raise ValueError(f"probe {body_probes[0].name!r} records a body quantity: no body")
+    for p in body_probes:
+        if p.quantity not in rigid.BODY_QUANTITIES:
+            raise ValueError(
+                f"probe {p.name!r}: quantity = {p.quantity!r} is not one of pressure, "
+                + ", ".join(rigid.BODY_QUANTITIES)
+            )
+    pressure_probes = [(i, p) for i, p in enumerate(probes) if p.quantity == "pressure"]
+    probe_idx = [p.index for _, p in pressure_probes if p.point is None]
+    probe_pts = [p.point for _, p in pressure_probes if p.point is not None]
+    order = (
+        [i for i, p in pressure_probes if p.point is None]
+        + [i for i, p in pressure_probes if p.point is not None]
+        + [i for i, p in enumerate(probes) if p.quantity != "pressure"]
+    )
     inverse_order = np.argsort(order)
 
     if model.gradient == "gc":
@@ -152,7 +188,7 @@ def make_step(
             dt = jnp.minimum(dt, 0.25 * jnp.sqrt(h / jnp.maximum(amax, tiny)))
         return dt
 
-    def probe_values(p: Particles):
+    def probe_values(p: Particles, body_state: rigid.RigidBody | None = None):
         vals = []
         if probe_idx:
             vals.append(p.p[jnp.asarray(probe_idx)])
@@ -160,6 +196,10 @@ def make_step(
             vol = p.m / jnp.where(fluid, p.rho, rho0)
             vals.append(
                 ops.interpolate(jnp.asarray(probe_pts, dtype), p.r, p.p, vol, h, ppe_j | ~fluid)
+            )
+        if body_probes:
+            vals.append(
+                jnp.stack([rigid.quantity(body_state, q.quantity) - q.offset for q in body_probes])
             )
         if not vals:
             return jnp.zeros((0,), dtype)
@@ -193,6 +233,11 @@ def make_step(
             acc = acc + ops.viscous_acceleration(pr_n, pn.u, rho_n, pn.m, nu, h)
         u_star = jnp.where(fluid[:, None], pn.u + dt * acc, pn.u)
         r_star = jnp.where(fluid[:, None], pn.r + dt * u_star, pn.r)
+        if has_body:  # the body moves with its level-n velocity
+            body_pred = rigid.predict(state.body, dt)
+            rb, ub = rigid.kinematics(body_pred)
+            r_star = r_star.at[body_idx].set(rb)
+            u_star = u_star.at[body_idx].set(ub)
 
         # 3: neighbours, density and free surface at r*
         nbrs = update_nbrs(r_star, nbrs)
@@ -204,6 +249,8 @@ def make_step(
             # the threshold too stops second-layer particles from flickering onto the surface
             divr = -jnp.sum(ops.gather(pn.m / rho0, pr.j) * pr.f * pr.r**2, axis=1)
             surface = surface & (divr < model.surface_divr)
+        if has_body:  # the body's inner layers are dummies, never surface particles
+            surface = surface & ppe_j
         unknown = ppe_j & ~surface
 
         # 4: PPE for p^{n+1}
@@ -244,6 +291,11 @@ def make_step(
             if has_dummies
             else jnp.zeros_like(pn.p)
         )
+        if has_body:  # a body dummy follows its wall particle's acceleration: b − a_w
+            a_pts = jnp.zeros_like(pn.r).at[body_idx].set(rigid.point_acceleration(state.body))
+            b_rel = g - a_pts[wall_of_j]
+            off_b = rho0 * jnp.sum((r_star - r_star[wall_of_j]) * b_rel, axis=1)
+            offset = jnp.where(jnp.asarray(body_dummy_np), off_b, offset)
         if has_walls:
             # dry boundary is Dirichlet at the fluid's continued pressure (lagged to p^n)
             dry = boundary & ~unknown[wall_of_j]
@@ -265,6 +317,17 @@ def make_step(
         grad_p = pressure_gradient(pr, p_grad, rho_g, pn.m, lmat)
         u_new = jnp.where(fluid[:, None], u_star - dt * grad_p, u_star)
         r_new = jnp.where(fluid[:, None], pn.r + dt * u_new, pn.r)
+        if has_body:  # --- rigid body: Newton's law with the fluid's pressure force (SPEC §9.3)
+            force, torque = rigid.pressure_force(
+                pr, p_grad, rho_g, pn.m, lmat, body=body_j, fluid=fluid, r=r_star,
+                centre=body_pred.centre,
+            )
+            body_new = rigid.advance(state.body, body, force, torque, g, dt)
+            rb, ub = rigid.kinematics(body_new)
+            r_new = r_new.at[body_idx].set(rb)
+            u_new = u_new.at[body_idx].set(ub)
+        else:
+            body_new = state.body
 
         # 6: DS
         ds_frac = jnp.asarray(0.0, dtype)
@@ -304,6 +367,11 @@ def make_step(
         new = jax.tree_util.tree_map(lambda a_, b_: jnp.where(active, a_, b_), new, pn)
         t_new = jnp.where(active, t + dt, t)
         out = SimState(particles=new, t=t_new, step=state.step + active.astype(state.step.dtype))
+        if has_body:
+            body_new = jax.tree_util.tree_map(
+                lambda a_, b_: jnp.where(active, a_, b_), body_new, state.body
+            )
+            out = out._replace(body=body_new)
         finite = jnp.all(jnp.isfinite(new.r)) & jnp.all(jnp.isfinite(new.u))
         finite = finite & jnp.all(jnp.isfinite(new.p))
         speed = jnp.max(jnp.where(fluid, jnp.linalg.norm(new.u, axis=1), 0.0))
@@ -319,7 +387,7 @@ def make_step(
             min_det_m=jnp.min(jnp.where(fluid, det, jnp.inf)),
             finite=finite,
         )
-        return out, nbrs, step_info, probe_values(new)
+        return out, nbrs, step_info, probe_values(new, out.body)
 
     step.probe_values = probe_values
     step.time_step = time_step

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from jisph.scenes import hydrostatic, oscillating_gravity, square_patch
+from jisph.scenes import floating_cylinder, hydrostatic, oscillating_gravity, square_patch
 from jisph.scenes.builder import Scene, SceneBuilder, constant_gravity, lattice
 
 SCENES: dict[str, Callable[..., Scene]] = {
     "hydrostatic": hydrostatic.build,
     "oscillating-gravity": oscillating_gravity.build,
     "square-patch": square_patch.build,
+    "floating-cylinder": floating_cylinder.build,
 }
 
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import jax.numpy as jnp
 import numpy as np
 
+from jisph.rigid import BodySpec
 from jisph.state import Kind
 from jisph.step import Physics, Probe
 
@@ -69,6 +70,7 @@ class Scene:
     config: dict = field(default_factory=dict)
     theory: dict = field(default_factory=dict)  # probe name -> t [s] -> expected p [Pa]
     t_limit: tuple[float, str] | None = None  # (latest allowed t_end [s], why)
+    body: BodySpec | None = None  # the rigid body of the BODY particles, if any
 
     @property
     def n(self) -> int:
@@ -80,7 +82,9 @@ class Scene:
     def summary(self) -> str:
         return (
             f"{self.name}: {self.n} particles ({self.count(Kind.FLUID)} fluid, "
-            f"{self.count(Kind.WALL)} wall, {self.count(Kind.DUMMY)} dummy), "
+            f"{self.count(Kind.WALL)} wall, {self.count(Kind.DUMMY)} dummy"
+            + (f", {self.count(Kind.BODY)} body" if self.count(Kind.BODY) else "")
+            + "), "
             f"dx = {self.physics.dx} m"
         )
 
@@ -110,6 +114,7 @@ class SceneBuilder:
         self._dt: float | None = None
         self._dt_max: float = math.inf
         self._pressure: Callable | None = None
+        self._body: tuple[np.ndarray, np.ndarray, BodySpec] | None = None
         self.config: dict = {"dx": self.dx, "h_over_dx": self.h_over_dx, "rho0": self.rho0}
 
     @property
@@ -125,10 +130,12 @@ class SceneBuilder:
         jitter: float = 0.0,
         seed: int = 0,
         velocity: Callable[[np.ndarray], np.ndarray] | None = None,
+        keep: Callable[[np.ndarray], np.ndarray] | None = None,
     ) -> SceneBuilder:
         """Fluid particles on the lattice from ``lower`` to ``upper`` [m] (particle centres,
         both included). jitter ε in [0, 0.5): each particle is displaced by a uniform offset
         in ±ε·dx per axis, drawn with ``seed``. velocity: r (n, 2) → u (n, 2) [m/s].
+        keep: r (n, 2) → (n,) bool, the points to keep (e.g. outside a body).
         """
         if not 0.0 <= jitter < 0.5:
             raise ValueError(f"jitter = {jitter} is outside the allowed range [0, 0.5)")
@@ -136,6 +143,8 @@ class SceneBuilder:
         if jitter > 0:
             rng = np.random.default_rng(seed)
             r = r + rng.uniform(-jitter, jitter, size=r.shape) * self.dx
+        if keep is not None:
+            r = r[np.asarray(keep(r), bool)]
         u = np.zeros_like(r) if velocity is None else np.asarray(velocity(r), float)
         if u.shape != r.shape:
             raise ValueError(f"velocity(r) must return shape {r.shape}, got {u.shape}")
@@ -190,6 +199,29 @@ class SceneBuilder:
         }
         return self
 
+    def add_body(self, r, *, outer, spec: BodySpec) -> SceneBuilder:
+        """A rigid body of particles at ``r`` [m] (n, 2) (SPEC §9.3). outer: (n,) bool, the
+        layer that touches the fluid (a PPE unknown, like a wall particle); the others are
+        dummies slaved to their nearest outer particle. Cover the kernel support: at least
+        ceil(2h/dx) layers. spec: mass, inertia, free degrees of freedom. One body per scene."""
+        if self._body is not None:
+            raise ValueError("add_body: this scene already has a body (one per scene)")
+        r = np.asarray(r, float)
+        outer = np.asarray(outer, bool)
+        if r.ndim != 2 or r.shape[1] != 2 or outer.shape != (len(r),) or not np.any(outer):
+            raise ValueError("add_body: r must be (n, 2) and outer (n,) bool with an outer layer")
+        self._body = (r, outer, spec)
+        self._blocks.append(_Block(r=r, kind=Kind.BODY, u=np.tile(spec.velocity, (len(r), 1))))
+        self.config["body"] = {
+            "mass": spec.mass,
+            "inertia": spec.inertia,
+            "centre": list(spec.centre),
+            "dof": list(spec.dof),
+            "added_mass": spec.added_mass,
+            "n": len(r),
+        }
+        return self
+
     def set_gravity(self, gravity: Callable | float | None) -> SceneBuilder:
         """Gravity: a float g [m/s²] for (0, −g), or t → (2,) body force, or None."""
         if isinstance(gravity, int | float):
@@ -238,6 +270,15 @@ class SceneBuilder:
         self._probes.append(("point", name, tuple(map(float, point)), None))
         return self
 
+    def probe_body(self, name: str, quantity: str, offset: float = 0.0) -> SceneBuilder:
+        """Record a rigid-body quantity (jisph.rigid.BODY_QUANTITIES) minus ``offset``."""
+        from jisph.rigid import BODY_QUANTITIES
+
+        if quantity not in BODY_QUANTITIES:
+            raise ValueError(f"quantity = {quantity!r} is not one of {', '.join(BODY_QUANTITIES)}")
+        self._probes.append(("body", name, (quantity, float(offset)), None))
+        return self
+
     def build(self) -> Scene:
         """Validate and freeze the scene."""
         if not self._blocks or not any(b.kind == Kind.FLUID for b in self._blocks):
@@ -271,6 +312,12 @@ class SceneBuilder:
         walls = np.flatnonzero(kind == Kind.WALL)
         if len(dummies):
             wall_of[dummies] = walls[_nearest(r[dummies], r[walls])]
+        if self._body is not None:
+            on_body = np.flatnonzero(kind == Kind.BODY)
+            outer = on_body[self._body[1]]
+            inner = on_body[~self._body[1]]
+            if len(inner):
+                wall_of[inner] = outer[_nearest(r[inner], r[outer])]
         p = np.zeros(len(r))
         if self._pressure is not None:
             p[fluid] = np.asarray(self._pressure(r[fluid]), float)
@@ -282,6 +329,10 @@ class SceneBuilder:
                     raise ValueError(f"probe {name!r}: no particle of kind {pk!r}")
                 i = int(cand[_nearest(np.asarray([pt]), r[cand])[0]])
                 probes.append(Probe(name=name, index=i))
+            elif kind_p == "body":
+                if self._body is None:
+                    raise ValueError(f"probe {name!r}: the scene has no body (call add_body)")
+                probes.append(Probe(name=name, quantity=pt[0], offset=pt[1]))
             else:
                 probes.append(Probe(name=name, point=pt))
         names = [p_.name for p_ in probes]
@@ -310,6 +361,7 @@ class SceneBuilder:
             upper=tuple(hi),
             h_over_dx=self.h_over_dx,
             config=dict(self.config),
+            body=None if self._body is None else self._body[2],
         )
 
 
