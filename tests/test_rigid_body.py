@@ -1,0 +1,149 @@
+"""Rigid body and floating cylinder (issue 4 items 2–4, SPEC §9.3), coarse.
+
+Tank 0.6 m × 0.25 m instead of 1.5 m × 0.4 m: waves radiated by the heave come back from the
+side walls after ~1 s, well after the windows used here (≤ 0.42 s).
+"""
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jisph
+from jisph import rigid
+from jisph.scenes import build_scene, floating_cylinder
+from jisph.state import Kind
+
+RHO0, G, A = 1000.0, 9.81, floating_cylinder.RADIUS
+DELTA = floating_cylinder.Y0  # 25.4 mm = a/3
+TANK = {"width": 0.6, "depth": 0.25}
+COARSE = A / 4  # 8 particles across the diameter
+FINE = A / 8
+
+
+def _run(dx, y0, dof, t_end, model=jisph.MODEL1):
+    scene = build_scene("floating-cylinder", model, dx=dx, y0=y0, dof=dof, **TANK)
+    res = jisph.Simulation(scene, model).run(t_end, progress=False, chunk_steps=100)
+    return scene, res
+
+
+def _segment(d):
+    """Immersed area [m²] of the disc with its centre d above the water line."""
+    return A * A * math.acos(d / A) - d * math.sqrt(A * A - d * d)
+
+
+@pytest.fixture(scope="session")
+def held():
+    """The body held fixed (no free dof) at +Δ, 0 and −Δ: mean fluid force over 5–10 ms."""
+    out = {}
+    for y0 in (DELTA, 0.0, -DELTA):
+        scene, res = _run(FINE, y0, (False, False, False), 0.01)
+        sel = res.time > 0.005  # the first steps build the pressure from p = 0
+        out[y0] = (scene, float(np.mean(res.probes["force_y"][sel])), res)
+    return out
+
+
+@pytest.fixture(scope="session")
+def at_rest():
+    return _run(COARSE, 0.0, (False, True, False), 0.3)
+
+
+@pytest.fixture(scope="session")
+def released():
+    return _run(COARSE, DELTA, (False, True, False), 0.42)
+
+
+def test_scene_registered_and_built():
+    scene = build_scene("floating-cylinder", jisph.MODEL1, dx=COARSE, **TANK)
+    assert scene.count(Kind.BODY) > 0 and scene.body is not None
+    assert scene.body.dof == (False, True, False)
+    assert {p.name for p in scene.probes} >= {"heave", "heave_velocity", "force_y"}
+    # the body's cells: mass ρ_b × lattice-disc area, within the Gauss-circle error of πa²/2·ρ0
+    assert scene.body.mass == pytest.approx(500.0 * math.pi * A * A, rel=0.05)
+    # the scene's default tank is the one SPEC §9.3 asks for
+    full = floating_cylinder.build(model=jisph.MODEL1, dx=A / 4)
+    assert full.config["width"] >= 1.5 - 1e-9 and full.config["depth"] >= 0.4 - 1e-9
+
+
+def test_bad_input_names_the_parameter():
+    with pytest.raises(ValueError, match="y0"):
+        floating_cylinder.build(model=jisph.MODEL1, dx=COARSE, y0=0.1)
+    with pytest.raises(ValueError, match="width"):
+        floating_cylinder.build(model=jisph.MODEL1, dx=COARSE, width=0.2)
+    with pytest.raises(ValueError, match="mass"):
+        rigid.BodySpec(mass=0.0, inertia=1.0, centre=(0.0, 0.0))
+    with pytest.raises(ValueError, match="dof"):
+        rigid.BodySpec(mass=1.0, inertia=1.0, centre=(0.0, 0.0), dof=(True, True))
+
+
+def test_newton_respects_the_dof_mask():
+    spec = rigid.BodySpec(mass=2.0, inertia=1.0, centre=(0.0, 0.0), dof=(False, True, False))
+    body = rigid.initial_body(spec, np.array([[0.1, 0.0], [-0.1, 0.0]]), jnp.float64)
+    force, torque = jnp.array([3.0, 4.0]), jnp.asarray(5.0)
+    new = rigid.advance(body, spec, force, torque, jnp.array([0.0, -9.81]), jnp.asarray(0.01))
+    assert float(new.velocity[0]) == 0.0 and float(new.omega) == 0.0
+    assert float(new.velocity[1]) == pytest.approx(0.01 * (4.0 / 2.0 - 9.81))
+    assert float(new.centre[1]) == pytest.approx(0.01 * float(new.velocity[1]))
+    r, u = rigid.kinematics(new)
+    np.testing.assert_allclose(u, np.broadcast_to(new.velocity, (2, 2)))
+    np.testing.assert_allclose(r[:, 1], float(new.centre[1]))
+
+
+def test_added_mass_filter_is_exact_for_steady_acceleration():
+    spec = rigid.BodySpec(mass=2.0, inertia=1.0, centre=(0.0, 0.0), added_mass=3.0)
+    body = rigid.initial_body(spec, np.zeros((1, 2)), jnp.float64)
+    body = body._replace(accel=jnp.array([0.0, 1.5, 0.0]))
+    new = rigid.advance(body, spec, jnp.array([0.0, 3.0]), jnp.asarray(0.0), jnp.zeros(2), 0.01)
+    assert float(new.accel[1]) == pytest.approx(3.0 / 2.0)
+
+
+def test_buoyancy_restoring_force(held):
+    """Held at ±Δ, the fluid's force differs from the weight by ≈ ρ0 g 2a Δ.
+
+    Measured at dx = a/8 (2.1k particles): odd part (F(−Δ) − F(+Δ))/2 = 38.1 N/m against
+    ρ0 g 2aΔ = 37.5 N/m (+1.5 %; the exact hydrostatic odd part of a circle is 36.8). Tolerance
+    6 %: at Δ = a/3 the lattice disc's staircase waterline shifts the displaced area by up to a
+    cell per column, i.e. ~dx/(2a) = 6 %. At dx = a/4 the same number is 20 % short (a disc of
+    49 cells is too coarse to have a circle's waterline).
+    """
+    f_up, f_0, f_down = held[DELTA][1], held[0.0][1], held[-DELTA][1]
+    scene = held[0.0][0]
+    weight = scene.body.mass * G
+    linear = RHO0 * G * 2 * A * DELTA
+    assert f_0 == pytest.approx(weight, rel=0.02)  # equilibrium: the half-immersed body floats
+    assert 0.5 * (f_down - f_up) == pytest.approx(linear, rel=0.06)
+    # each side restores, and the force follows the immersed area (±10 %, the staircase)
+    assert weight - f_up == pytest.approx(RHO0 * G * (_segment(0) - _segment(DELTA)), rel=0.10)
+    assert f_down - weight == pytest.approx(RHO0 * G * (_segment(-DELTA) - _segment(0)), rel=0.15)
+    for _, _, res in held.values():  # a held body does not move
+        assert np.all(np.abs(res.probes["heave_velocity"]) == 0.0)
+
+
+def test_equilibrium_stays_put(at_rest):
+    """A half-immersed cylinder (ρ_b = 500) released at rest at the equilibrium.
+
+    Window 0.3 s at dx = a/4 (measured max |y| = 0.9 mm). Beyond ~0.35 s the still-water
+    lattice instability (rows shearing, ~10/s growth) drives the fluid to ~0.1 m/s and the
+    body by ~2 mm at 0.55 s, so a longer window measures that, not the coupling. A body with
+    mass ρ_b πa² instead of its cells' area would sink ~2 mm here and fail.
+    """
+    scene, res = at_rest
+    assert res.time[-1] == pytest.approx(0.3)
+    assert np.max(np.abs(res.probes["heave"])) < 1.0e-3
+
+
+def test_first_trough_time(released):
+    """Released Δ above equilibrium: first trough at the reference 0.328 s within 10 %.
+
+    Measured at dx = a/4, MODEL1: trough at ≈ 0.32 s, depth ≈ −10 mm (reference −16.3 mm:
+    MODEL1 damps too much, as the paper says, and 8 particles across is very coarse).
+    """
+    scene, res = released
+    y, t = res.probes["heave"], res.time
+    assert y[0] == pytest.approx(DELTA, abs=1e-4)
+    k = int(np.argmin(y))
+    assert 0.05 < t[k] < t[-1] - 0.02  # a real minimum inside the window
+    assert t[k] == pytest.approx(0.328, rel=0.10)
+    assert -DELTA < y[k] < -0.2 * DELTA  # it went through equilibrium and overshot
+    assert res.cg_failures == 0
