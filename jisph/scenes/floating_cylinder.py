@@ -18,6 +18,7 @@ there is within reach of the fluid.
 from __future__ import annotations
 
 import math
+from importlib import resources
 
 import numpy as np
 
@@ -147,3 +148,46 @@ def build(
         }
     )
     return b.build()
+
+
+def reference() -> dict[str, np.ndarray]:
+    """The linear-theory heave (jisph/data/floating_cylinder_heave_linear.csv, a copy of the
+    shared reference): keys ``t_s`` [s], ``y_m`` [m], ``y_over_y0``."""
+    text = resources.files("jisph").joinpath("data", REFERENCE).read_text()
+    rows = [ln for ln in text.splitlines() if ln.strip() and not ln.startswith("#")]
+    data = np.loadtxt(rows[1:], delimiter=",")
+    return {name: data[:, k] for k, name in enumerate(rows[0].split(","))}
+
+
+def extrema(t: np.ndarray, y: np.ndarray, count: int = 3) -> list[tuple[float, float]]:
+    """The first ``count`` alternating extrema (t [s], y) after t = 0, trough first: each is
+    the extreme value between two successive zero crossings (noise-proof on SPH records)."""
+    out: list[tuple[float, float]] = []
+    sign = -1.0  # released above equilibrium: the first extremum is a trough
+    k = int(np.argmax(y < 0)) if np.any(y < 0) else len(y)
+    while len(out) < count and k < len(y):
+        rest = np.flatnonzero(sign * y[k:] < 0)  # the next crossing back
+        end = k + int(rest[0]) if len(rest) else len(y)
+        if end == len(y):
+            break  # the extremum is not closed within the record
+        seg = slice(k, end)
+        i = k + int(np.argmax(sign * y[seg]) if sign > 0 else np.argmin(y[seg]))
+        out.append((float(t[i]), float(y[i])))
+        sign, k = -sign, end
+    return out
+
+
+def heave_errors(t: np.ndarray, y: np.ndarray) -> dict[str, float]:
+    """Relative errors against :func:`reference`: the period (twice the mean spacing of the
+    first three extrema) and each extremum's value; NaN where the record has no such extremum."""
+    ref = reference()
+    re = extrema(ref["t_s"], ref["y_m"])
+    got = extrema(t, y)
+    out = {"period_err_rel": math.nan}
+    if len(got) >= 3:
+        period = got[2][0] - got[0][0]
+        out["period_err_rel"] = period / (re[2][0] - re[0][0]) - 1.0
+    for n in range(3):
+        key = f"extremum{n + 1}_err_rel"
+        out[key] = got[n][1] / re[n][1] - 1.0 if len(got) > n else math.nan
+    return out

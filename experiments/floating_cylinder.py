@@ -1,0 +1,107 @@
+"""Floating-cylinder heave decay (issue 4, SPEC §9.3): the 4 models against linear theory.
+
+Full mode: tank 1.5 m × 0.4 m, dx = a/10 (20 particles across the diameter), t_end = 2.5 s.
+--quick: the same tank at dx = a/4 (8 across), t_end = 1.2 s (three extrema), ~6 min on 2 CPU
+cores. The tank matters: in a 0.6 m tank the water the sinking body displaces raises the level
+by ~2aΔ/W ≈ 6 mm within ~0.3 s (long waves at sqrt(g D)), and the first trough came out at
+−6.9 mm instead of −11.2 mm (1.5 m, same dx, MODEL1).
+Writes <out>/floating_cylinder.csv (model, period_err_rel, extremum1..3_err_rel),
+<out>/floating_cylinder.png (y(t) against the reference) and <out>/heave_<MODEL>.npz; prints
+the runtime.
+    python experiments/floating_cylinder.py --quick --out experiments/out/floating
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import time
+from pathlib import Path
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+import numpy as np  # noqa: E402
+
+import jisph  # noqa: E402
+from jisph.scenes import floating_cylinder as fc  # noqa: E402
+
+COLUMNS = ("model", "period_err_rel", "extremum1_err_rel", "extremum2_err_rel",
+           "extremum3_err_rel")
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help="coarse (a/4), 1.2 s")
+    p.add_argument("--dx", type=float, default=None, help="spacing [m] (default a/10; quick a/4)")
+    p.add_argument("--t-end", type=float, default=None, help="end time [s] (default 2.5; quick 1.2)")
+    p.add_argument("--width", type=float, default=None, help="tank width [m] (default 1.5)")
+    p.add_argument("--depth", type=float, default=None, help="water depth [m] (default 0.4)")
+    p.add_argument("--models", default="MODEL1,MODEL2,MODEL3,MODEL4")
+    p.add_argument("--dtype", default="float64", choices=["float32", "float64"])
+    p.add_argument("--out", default="experiments/out/floating")
+    a = p.parse_args()
+    dx = a.dx if a.dx is not None else fc.RADIUS / (4 if a.quick else 10)
+    t_end = a.t_end if a.t_end is not None else (1.2 if a.quick else 2.5)
+    width = a.width if a.width is not None else 1.5
+    depth = a.depth if a.depth is not None else 0.4
+    if not 2 * fc.RADIUS / dx >= (8 if a.quick else 20) - 1e-9:
+        print(f"note: {2 * fc.RADIUS / dx:.1f} particles across the diameter")
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows, curves = [], {}
+    t_all = time.perf_counter()
+    for name in [m.strip() for m in a.models.split(",") if m.strip()]:
+        model = jisph.get_model(name)
+        scene = fc.build(model=model, dx=dx, width=width, depth=depth)
+        sim = jisph.Simulation(scene, model, dtype=a.dtype)
+        t0 = time.perf_counter()
+        try:
+            res = sim.run(t_end, progress=False, chunk_steps=200)
+        except (jisph.SimulationError, RuntimeError) as exc:  # a blow-up is a result too
+            print(f"{name}: stopped: {exc}")
+            rows.append({"model": name, **{c: float("nan") for c in COLUMNS[1:]}})
+            continue
+        wall = time.perf_counter() - t0
+        t, y = res.time, res.probes["heave"]
+        curves[name] = (t, y)
+        np.savez(out / f"heave_{name}.npz", t=t, y=y, max_speed=res.info["max_speed"])
+        err = fc.heave_errors(t, y)
+        rows.append({"model": name, **err})
+        ext = fc.extrema(t, y)
+        print(f"{name}: {scene.summary()}; {res.steps} steps in {wall:.0f} s "
+              f"({res.steps_per_second:.1f} steps/s); extrema "
+              + ", ".join(f"{y_ * 1e3:+.1f} mm @ {t_:.3f} s" for t_, y_ in ext)
+              + "; " + ", ".join(f"{k} {v:+.3f}" for k, v in err.items())
+              + f"; max fluid speed {res.info['max_speed'].max():.3f} m/s")
+    with open(out / "floating_cylinder.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=COLUMNS)
+        w.writeheader()
+        w.writerows(rows)
+    _plot(curves, out / "floating_cylinder.png", f"dx = {dx * 1e3:.2f} mm, {width} × {depth} m")
+    print(f"runtime {time.perf_counter() - t_all:.0f} s; wrote {out}/floating_cylinder.csv/png")
+
+
+def _plot(curves: dict, path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ref = fc.reference()
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.plot(ref["t_s"], ref["y_m"] * 1e3, "k-", lw=2, label="linear theory (reference)")
+    for name, (t, y) in curves.items():
+        ax.plot(t, y * 1e3, lw=1, label=name)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("heave y [mm]")
+    ax.set_title(f"Floating cylinder heave, {title}")
+    ax.axhline(0.0, color="0.7", lw=0.5)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main()
