@@ -34,7 +34,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="coarse (a/4), 1.2 s")
     p.add_argument("--dx", type=float, default=None, help="spacing [m] (default a/10; quick a/4)")
-    p.add_argument("--t-end", type=float, default=None, help="end time [s] (default 2.5; quick 1.2)")
+    p.add_argument("--t-end", type=float, default=None, help="end [s] (default 2.5; quick 1.2)")
     p.add_argument("--width", type=float, default=None, help="tank width [m] (default 1.5)")
     p.add_argument("--depth", type=float, default=None, help="water depth [m] (default 0.4)")
     p.add_argument("--models", default="MODEL1,MODEL2,MODEL3,MODEL4")
