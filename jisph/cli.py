@@ -134,8 +134,13 @@ def _run(args) -> int:
     png = plot_probes(out / "run.h5", out / "probes.png")
     print(f"{res.steps} steps in {res.wall_seconds:.1f} s ({res.steps_per_second:.1f} steps/s, "
           f"{scene.n} particles), mean CG iterations {res.info['cg_iters'].mean():.1f}")
+    units = {"body_y": "m", "body_x": "m", "body_theta": "rad", "body_vy": "m/s",
+             "body_fx": "N/m", "body_fy": "N/m"}
+    quantity = {p.name: p.quantity for p in scene.probes}
     for name, values in res.probes.items():
-        line = f"  probe {name}: final {values[-1]:.2f} Pa"
+        unit = units.get(quantity.get(name, "pressure"), "Pa")
+        fmt = ".2f" if unit == "Pa" else ".4g"
+        line = f"  probe {name}: final {values[-1]:{fmt}} {unit}"
         if name in scene.theory:
             line += f", RMSE vs theory {res.rmse(name, scene.theory[name]):.2f} Pa"
         print(line)
