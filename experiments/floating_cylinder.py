@@ -9,6 +9,9 @@ Writes <out>/floating_cylinder.csv (model, period_err_rel, extremum1..3_err_rel)
 <out>/floating_cylinder.png (y(t) against the reference) and <out>/heave_<MODEL>.npz; prints
 the runtime.
     python experiments/floating_cylinder.py --quick --out experiments/out/floating
+--equilibrium: instead, the body released at rest at the equilibrium (y0 = 0) to t_end
+(default 2 s): max |y| overall and per 0.25 s window, and the max fluid speed per window (the
+SPEC §9.3 drift criterion, < 1 mm over 2 s).
 """
 
 from __future__ import annotations
@@ -38,11 +41,14 @@ def main() -> None:
     p.add_argument("--width", type=float, default=None, help="tank width [m] (default 1.5)")
     p.add_argument("--depth", type=float, default=None, help="water depth [m] (default 0.4)")
     p.add_argument("--models", default="MODEL1,MODEL2,MODEL3,MODEL4")
+    p.add_argument("--equilibrium", action="store_true", help="y0 = 0 drift run (default 2 s)")
     p.add_argument("--dtype", default="float64", choices=["float32", "float64"])
     p.add_argument("--out", default="experiments/out/floating")
     a = p.parse_args()
     dx = a.dx if a.dx is not None else fc.RADIUS / (4 if a.quick else 10)
-    t_end = a.t_end if a.t_end is not None else (1.2 if a.quick else 2.5)
+    t_end = a.t_end if a.t_end is not None else (
+        2.0 if a.equilibrium else 1.2 if a.quick else 2.5
+    )
     width = a.width if a.width is not None else 1.5
     depth = a.depth if a.depth is not None else 0.4
     if not 2 * fc.RADIUS / dx >= (8 if a.quick else 20) - 1e-9:
@@ -53,7 +59,8 @@ def main() -> None:
     t_all = time.perf_counter()
     for name in [m.strip() for m in a.models.split(",") if m.strip()]:
         model = jisph.get_model(name)
-        scene = fc.build(model=model, dx=dx, width=width, depth=depth)
+        scene = fc.build(model=model, dx=dx, width=width, depth=depth,
+                         y0=0.0 if a.equilibrium else fc.Y0)
         sim = jisph.Simulation(scene, model, dtype=a.dtype)
         t0 = time.perf_counter()
         try:
@@ -65,6 +72,15 @@ def main() -> None:
         wall = time.perf_counter() - t0
         t, y = res.time, res.probes["heave"]
         curves[name] = (t, y)
+        if a.equilibrium:
+            sp = res.info["max_speed"]
+            win = [(s_, (t > s_) & (t <= s_ + 0.25)) for s_ in np.arange(0.0, t_end, 0.25)]
+            print(f"{name}: equilibrium drift max |y| = {np.abs(y).max() * 1e3:.2f} mm over "
+                  f"{t_end} s ({wall:.0f} s wall); per 0.25 s window max |y| [mm]: "
+                  + " ".join(f"{np.abs(y[m]).max() * 1e3:.2f}" for _, m in win if m.any())
+                  + "; max fluid speed [m/s]: "
+                  + " ".join(f"{sp[m].max():.3f}" for _, m in win if m.any()))
+            continue
         np.savez(out / f"heave_{name}.npz", t=t, y=y, max_speed=res.info["max_speed"])
         err = fc.heave_errors(t, y)
         rows.append({"model": name, **err})
@@ -74,6 +90,10 @@ def main() -> None:
               + ", ".join(f"{y_ * 1e3:+.1f} mm @ {t_:.3f} s" for t_, y_ in ext)
               + "; " + ", ".join(f"{k} {v:+.3f}" for k, v in err.items())
               + f"; max fluid speed {res.info['max_speed'].max():.3f} m/s")
+    if a.equilibrium:
+        _plot(curves, out / "floating_cylinder_equilibrium.png", f"y0 = 0, dx = {dx * 1e3:.2f} mm")
+        print(f"runtime {time.perf_counter() - t_all:.0f} s")
+        return
     with open(out / "floating_cylinder.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=COLUMNS)
         w.writeheader()
