@@ -147,3 +147,20 @@ def test_first_trough_time(released):
     assert t[k] == pytest.approx(0.328, rel=0.10)
     assert -DELTA < y[k] < -0.2 * DELTA  # it went through equilibrium and overshot
     assert res.cg_failures == 0
+
+
+def test_added_mass_filter_is_what_keeps_the_coupling_stable(released):
+    """Partitioned coupling of a body as light as its added mass (ρ_b πa² ≈ ρ0πa²/2): with the
+    filter off the force oscillates step to step and grows (measured at dx = a/4: max
+    |F − Mg| = 3.7 Mg by 0.4 s; at dx = 0.019 m 2.3 Mg at 0.32 s and 48 Mg at 0.38 s); with the
+    default filter it stays within ±1 Mg of the weight."""
+    scene, res = released
+    weight = scene.body.mass * G
+    assert np.max(np.abs(res.probes["force_y"] - weight)) < weight
+    scene0 = build_scene("floating-cylinder", jisph.MODEL1, dx=COARSE, added_mass=0.0, **TANK)
+    try:
+        res0 = jisph.Simulation(scene0, jisph.MODEL1).run(0.4, progress=False, chunk_steps=100)
+        worst = np.max(np.abs(res0.probes["force_y"] - weight))
+    except (jisph.SimulationError, RuntimeError):
+        worst = np.inf  # it blew up
+    assert worst > 2 * weight
