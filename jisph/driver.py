@@ -304,7 +304,7 @@ class Simulation:
                     reallocations=reallocations,
                     force=True,
                 )
-            while float(state.t) < t_end * (1 - 1e-12):
+            while float(state.t) < t_end * (1 - 8 * float(jnp.finfo(self.dtype).eps)):
                 chunk = self.chunk_fn(t_end, chunk_steps)
                 new_state, new_nbrs, infos, pvals = chunk(state, nbrs, params)
                 if bool(new_nbrs.did_buffer_overflow):

@@ -205,6 +205,8 @@ def make_step(
             return jnp.zeros((0,), dtype)
         return jnp.concatenate(vals)[jnp.asarray(inverse_order)]
 
+    t_end_slack = 8 * float(jnp.finfo(dtype).eps) * (t_end if t_end is not None else 0.0)
+
     def step(state: SimState, nbrs, params: ModelParams):
         pn = state.particles
         t = state.t
@@ -212,7 +214,8 @@ def make_step(
         if t_end is not None:
             remaining = t_end - t
             nsub = jnp.maximum(jnp.ceil(remaining / dt_nominal - 1e-6), 1.0)
-            active = remaining > 1e-9 * dt_nominal
+            # below a few ulps of t_end, t + dt == t in float32: treat the run as finished
+            active = remaining > jnp.maximum(1e-9 * dt_nominal, t_end_slack)
             dt = jnp.where(active, remaining / nsub, dt_nominal)
         else:
             active = jnp.asarray(True)

@@ -1,4 +1,8 @@
-"""jisph bench (issue 6 item 1): the speed–accuracy grid writes its CSV and plot."""
+"""jisph bench (issue 6 item 1): the speed–accuracy grid writes its CSV and plot.
+
+Also the regression test for a float32 hang: t_end = 0.005 s is not reachable by float32 sums of
+Δt, and the driver used to loop forever one ulp short of it.
+"""
 
 import csv
 import math
@@ -7,8 +11,8 @@ from jisph.cli import main
 
 
 def test_bench_cli_writes_csv_and_plot(tmp_path):
-    rc = main(["bench", "--resolutions", "5", "--models", "MODEL1", "--dtypes", "float32",
-               "--t-og", "0.005", "--t-omega", "0.02", "--width", "0.1", "--out", str(tmp_path)])
+    rc = main(["bench", "--resolutions", "10", "--models", "MODEL1", "--dtypes", "float32",
+               "--t-og", "0.005", "--t-omega", "0.02", "--width", "0.2", "--out", str(tmp_path)])
     assert rc == 0
     rows = list(csv.DictReader(open(tmp_path / "speed_accuracy.csv")))
     assert {r["scene"] for r in rows} == {"oscillating-gravity", "square-patch"}
