@@ -1,0 +1,101 @@
+"""Stability at the extremes (issue 6 item 5): each case stays within a stated bound or stops
+with a clear diagnostic (the step and time), never NaN silently.
+
+Tank 0.2 m × 0.1 m, dx = 1 cm (dx = 2 cm for the long amplifying run), float64 unless stated.
+Measured outcomes (stop 9), which these tests pin:
+
+| case | outcome |
+|---|---|
+| Courant 0.5, MODEL1, hydrostatic, Δt_max 2 ms (4× default), 0.3 s | bounded: 47 Pa, 0.044 m/s |
+| Courant 0.5 with DS (α_ds = 0.85) | refused at construction: C_u ≤ 1 − α_ds |
+| ε = 0.3, MODEL1, CASE4, 0.2 s | bounded: RMSE 485 Pa (DS-free, but the layout is far from rest) |
+| ε = 0.3, MODEL3, CASE4 | stops at step 200 (t = 0.05 s): a particle leaves the domain |
+| α_ds = 0.5, MODEL3, CASE4, 0.2 s | bounded: RMSE 176 Pa |
+| α_ds = 0.95 (C_u = 0.05), MODEL3, CASE4 | stops at step 300 (t = 0.075 s): particle out |
+| dx = H/5 | tests/test_stability.py (every model, CASE1/CASE4, 1 s) |
+| amplifying gravity to t = 1.2 s, MODEL1, CASE1, dx = 2 cm | bounded: RMSE 61 Pa |
+| float32, CASE3, MODEL1 and MODEL4, 0.2 s | RMSE = float64's within 10 % (6.0 / 24.8 Pa) |
+"""
+
+import numpy as np
+import pytest
+
+import jisph
+from jisph.driver import Simulation
+from jisph.neighbours import DomainError
+from jisph.scenes import hydrostatic
+from jisph.scenes import oscillating_gravity as og
+
+M1, M3, M4 = jisph.MODEL1, jisph.MODEL3, jisph.MODEL4
+TANK = dict(dx=0.01, width=0.2)
+
+
+def _run(model, scene, t_end, dtype="float64"):
+    res = Simulation(scene, model, dtype=dtype).run(t_end, progress=False, chunk_steps=100)
+    assert np.all(np.isfinite(res.info["max_speed"]))
+    assert res.cg_failures == 0
+    return res
+
+
+def test_courant_half_stays_bounded():
+    m = M1.replace(courant=0.5)
+    sc = hydrostatic.build(model=m, dt_max=2e-3, **TANK)
+    res = _run(m, sc, 0.3)
+    assert res.rmse("bottom", sc.theory["bottom"]) < 100.0
+    assert res.info["max_speed"].max() < 0.1
+
+
+def test_courant_half_with_ds_is_refused():
+    with pytest.raises(ValueError, match=r"courant = 0\.5 must be <= 1 - alpha_ds"):
+        M3.replace(courant=0.5)
+
+
+def test_irregularity_03_without_ds_stays_bounded():
+    sc = og.build(model=M1, case="CASE4", jitter=0.3, **TANK)
+    res = _run(M1, sc, 0.2)
+    assert res.rmse("wall", sc.theory["wall"]) < 800.0
+
+
+def test_irregularity_03_with_ds_stops_with_a_diagnostic():
+    sc = og.build(model=M3, case="CASE4", jitter=0.3, **TANK)
+    with pytest.raises(DomainError, match=r"outside the neighbour-search box .* at step \d+, t = "):
+        Simulation(sc, M3).run(0.2, progress=False, chunk_steps=100)
+
+
+def test_alpha_ds_half_stays_bounded():
+    m = M3.replace(alpha_ds=0.5)
+    sc = og.build(model=m, case="CASE4", **TANK)
+    res = _run(m, sc, 0.2)
+    assert res.rmse("wall", sc.theory["wall"]) < 300.0
+    assert res.info["ds_active_fraction"].max() < 0.01  # pairs hardly ever come within 0.5 dx
+
+
+def test_alpha_ds_095_stops_with_a_diagnostic():
+    m = M3.replace(alpha_ds=0.95, courant=0.05)
+    sc = og.build(model=m, case="CASE4", **TANK)
+    with pytest.raises(DomainError, match=r"at step \d+, t = "):
+        Simulation(sc, m).run(0.2, progress=False, chunk_steps=100)
+
+
+def test_amplifying_gravity_to_1_2_s_stays_bounded():
+    sc = og.build(model=M1, case="CASE1", dx=0.02, width=0.2)
+    res = _run(M1, sc, 1.2)
+    assert res.time[-1] == pytest.approx(1.2)
+    assert res.rmse("wall", sc.theory["wall"]) < 120.0
+
+
+@pytest.mark.parametrize("model", [M1, M4], ids=["MODEL1", "MODEL4"])
+def test_float32_costs_under_10_percent(model):
+    sc = og.build(model=model, case="CASE3", **TANK)
+    r64 = _run(model, sc, 0.2).rmse("wall", sc.theory["wall"])
+    r32 = _run(model, sc, 0.2, dtype="float32").rmse("wall", sc.theory["wall"])
+    assert abs(r32 - r64) <= 0.1 * r64, (r32, r64)
+
+
+def test_out_of_range_extremes_are_refused():
+    with pytest.raises(ValueError, match="jitter"):
+        og.build(model=M1, case="CASE4", jitter=0.5, **TANK)
+    with pytest.raises(ValueError, match="alpha_ds"):
+        M3.replace(alpha_ds=1.0)
+    with pytest.raises(ValueError, match="courant"):
+        M1.replace(courant=1.5)
