@@ -1,9 +1,11 @@
 """Scaling with particle count (issue 6 item 2): particle-steps/s, CG iterations per step and
 memory per particle against N, with fitted power-law exponents.
 
-Scene: the hydrostatic tank, depth 0.1 m, width chosen (≥ 0.1 m) and dx = H/20 … so that the
-fluid count is about N; MODEL1. Each N runs in its own subprocess (clean peak-memory reading):
-the step is compiled and run once for ``--steps`` steps, then timed over another ``--steps``.
+Scene: the hydrostatic tank, depth 0.1 m, dx = H/20 and the width chosen (≥ 0.1 m) so that the
+particle count is about N (CG iterations then stay flat: they follow the depth in cells), or with
+``--refine`` a fixed 0.4 m tank with dx set by N; MODEL1. Each N runs in its own subprocess
+(clean peak-memory reading): the step is compiled and run once for ``--steps`` steps, then
+timed over another ``--steps``.
 Memory per particle: XLA's memory analysis of the compiled chunk (arguments + outputs +
 temporaries), and the process's peak RSS above its baseline after import (which includes the
 compiler's own memory and dominates at small N).
@@ -31,7 +33,7 @@ FIELDS = ["n", "n_fluid", "dx", "width", "dtype", "device", "steps", "wall_s", "
           "particle_steps_per_s", "cg_mean", "bytes_per_particle", "rss_bytes_per_particle"]
 
 
-def measure(n_target: int, dtype: str, steps: int) -> dict:
+def measure(n_target: int, dtype: str, steps: int, refine: bool = False) -> dict:
     """One size, in this process (called in a subprocess by main)."""
     import resource
 
@@ -48,8 +50,8 @@ def measure(n_target: int, dtype: str, steps: int) -> dict:
     depth = 0.1
     dx = depth / 20
     width = max(n_target * dx * dx / depth, 0.1)
-    if width > 50.0:  # very large N: refine instead of widening past 50 m
-        width = 50.0
+    if refine or width > 50.0:  # fixed 0.4 m tank (or past 50 m): refine dx instead
+        width = 0.4 if refine else 50.0
         dx = math.sqrt(width * depth / n_target)
     model = jisph.MODEL1
     sc = hydrostatic.build(model=model, dx=dx, width=width, depth=depth)
@@ -90,16 +92,19 @@ def main(argv=None) -> None:
     ap.add_argument("--dtype", default="float32", choices=["float32", "float64"])
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--out", default="experiments/out/scaling")
+    ap.add_argument("--refine", action="store_true",
+                    help="fixed 0.4 m × 0.1 m tank, N set by dx (CG grows with depth/dx)")
     ap.add_argument("--one", type=float, default=None, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.one is not None:
-        print("RESULT " + json.dumps(measure(int(a.one), a.dtype, a.steps)), flush=True)
+        print("RESULT " + json.dumps(measure(int(a.one), a.dtype, a.steps, a.refine)), flush=True)
         return
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
     for s in a.sizes.split(","):
         cmd = [sys.executable, __file__, "--one", s, "--dtype", a.dtype, "--steps", str(a.steps)]
+        cmd += ["--refine"] if a.refine else []
         p = subprocess.run(cmd, capture_output=True, text=True)
         line = next((ln for ln in p.stdout.splitlines() if ln.startswith("RESULT ")), None)
         if line is None:
