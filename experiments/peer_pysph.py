@@ -1,0 +1,212 @@
+"""A peer side by side (issue 6 item 3): PySPH's SISPH and jisph on one hydrostatic tank.
+
+Both codes get the same particles: jisph's hydrostatic scene (0.4 m × 0.1 m water, dx = 5 mm,
+walls on three sides: the wall line plus 2 dummy layers) is built once and its fluid and wall
++ dummy positions are handed to PySPH as its 'fluid' and 'boundary' arrays, so n is equal by
+construction. PySPH uses SISPHScheme with the settings of its own 2-D dam-break example
+(alpha = 0.05, gtvf, symmetric, hg_correction, dt = 0.125 h / sqrt(2 g H)), but with the
+WendlandQuintic kernel (support 2h = 2.6 dx, covered by the 3 wall rows) instead of the
+QuinticSpline (3h, which would need a 4th row). jisph runs MODEL1 at its own dt_max.
+
+The bottom-centre pressure is read, for both codes, at the wall particle at (W/2, 0): jisph's
+``bottom`` probe, and PySPH's boundary-particle ``p`` (set by SISPH's wall-pressure BC) at the
+same position. Error is against ρ0 g H. A second reading (columns bottom_alt_*) comes from the
+fluid: jisph's ``bottom_interp`` probe (kernel-interpolated at (W/2, 0)); for PySPH the mean of
+p + ρ0 g y over the fluid particles with |x − W/2| < 1.5 dx and y < 1.5 dx (the bottom row
+near the centre, extrapolated hydrostatically to y = 0). Wall time per simulated second
+excludes compile time: jisph runs the same window twice on one Simulation and times the
+second run (its jit cache is keyed on (t_end, chunk_steps), so the warm-up must use the same
+t_end); PySPH's time is counted over solve() only (setup(), where its Cython is generated
+and compiled, is reported apart).
+
+PySPH is an optional extra (``pip install -e .[peer]``; it builds from the sdist with Cython, a
+C compiler and cyarray/compyle; see the report). Run, e.g.:
+    python experiments/peer_pysph.py --t-end 0.4 --out experiments/out/peer
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import tempfile
+import time
+from pathlib import Path
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+import numpy as np  # noqa: E402
+
+import jisph  # noqa: E402
+from jisph.scenes import hydrostatic  # noqa: E402
+
+G = 9.81
+COLUMNS = ["code", "n", "dt_mean", "steps", "wall_s", "wall_per_sim_s", "bottom_mean_pa",
+           "bottom_rmse_pa", "max_speed", "bottom_alt_mean_pa", "bottom_alt_rmse_pa"]
+
+
+def build_scene(dx: float, width: float, depth: float):
+    return hydrostatic.build(model=jisph.MODEL1, dx=dx, width=width, depth=depth)
+
+
+def run_jisph(sc, t_end: float, dtype: str) -> dict:
+    sim = jisph.Simulation(sc, jisph.MODEL1, dtype=dtype)
+    cold = sim.run(t_end, progress=False, chunk_steps=200)
+    res = sim.run(t_end, progress=False, chunk_steps=200)
+    p_th = sc.theory["bottom"](0.0)
+    pb = np.asarray(res.probes["bottom"])
+    pi = np.asarray(res.probes["bottom_interp"])
+    t = np.asarray(res.time)
+    return {"code": "jisph", "n": int(sc.n), "dt_mean": float(t[-1] / res.steps),
+            "steps": int(res.steps), "wall_s": float(res.wall_seconds),
+            "wall_per_sim_s": float(res.wall_seconds / t[-1]),
+            "bottom_mean_pa": float(pb.mean()),
+            "bottom_rmse_pa": float(np.sqrt(np.mean((pb - p_th) ** 2))),
+            "max_speed": float(np.max(res.info["max_speed"])),
+            "bottom_alt_mean_pa": float(pi.mean()),
+            "bottom_alt_rmse_pa": float(np.sqrt(np.mean((pi - p_th) ** 2))),
+            "_t": t, "_p": pb, "_cold_wall_s": float(cold.wall_seconds),
+            "_cold_sim_s": float(np.asarray(cold.time)[-1]),
+            "_mid_mean_pa": float(np.mean(res.probes["mid"]))}
+
+
+def run_pysph(sc, t_end: float, dx: float, width: float, depth: float, openmp: bool) -> dict:
+    try:
+        from pysph.base.kernels import WendlandQuintic
+        from pysph.base.utils import get_particle_array
+        from pysph.solver.application import Application
+        from pysph.sph.isph.sisph import SISPHScheme
+    except ImportError as e:
+        raise SystemExit(
+            f"PySPH is not importable ({e}). It is an optional extra: pip install cython numpy "
+            "mako cyarray compyle && pip install --no-build-isolation pysph (or .[peer])"
+        ) from e
+
+    rho0 = float(sc.physics.rho0)
+    nu = float(sc.physics.nu)
+    hdx = float(sc.h_over_dx)
+    h = hdx * dx
+    vref = math.sqrt(2 * G * depth)
+    c0 = 10 * vref
+    dt = 0.125 * h / vref
+    r = np.asarray(sc.r)
+    fl = np.asarray(sc.kind) == 0
+    xc = 0.5 * width
+    ib = int(np.argmin(np.where(fl, np.inf, (r[:, 0] - xc) ** 2 + r[:, 1] ** 2)))
+    probe_xy = r[ib]
+    rec = {"t": [], "p": [], "pf": [], "vmax": []}
+
+    class Tank(Application):
+        def create_scheme(self):
+            return SISPHScheme(
+                fluids=["fluid"], solids=["boundary"], dim=2, nu=nu, c0=c0, rho0=rho0,
+                alpha=0.05, gy=-G, pref=rho0 * c0**2, internal_flow=False,
+                hg_correction=True, gtvf=True, symmetric=True)
+
+        def configure_scheme(self):
+            self.scheme.configure_solver(kernel=WendlandQuintic(dim=2), dt=dt, tf=t_end,
+                                         adaptive_timestep=False, pfreq=10**9)
+
+        def create_particles(self):
+            m = rho0 * dx * dx
+            fluid = get_particle_array(name="fluid", x=r[fl, 0], y=r[fl, 1], h=h, m=m, rho=rho0)
+            bnd = get_particle_array(name="boundary", x=r[~fl, 0], y=r[~fl, 1], h=h, m=m,
+                                     rho=rho0)
+            self.scheme.setup_properties([fluid, bnd])
+            return [fluid, bnd]
+
+        def post_step(self, solver):
+            b = self.particles[1]
+            f = self.particles[0]
+            k = int(np.argmin((b.x - probe_xy[0]) ** 2 + (b.y - probe_xy[1]) ** 2))
+            rec["t"].append(solver.t)
+            rec["p"].append(float(b.p[k]))
+            near = (np.abs(f.x - xc) < 1.5 * dx) & (f.y < 1.5 * dx)
+            pf = f.p[near] + rho0 * G * f.y[near] if near.any() else np.array([np.nan])
+            rec["pf"].append(float(np.mean(pf)))
+            rec["vmax"].append(float(np.sqrt(f.u**2 + f.v**2).max()))
+
+    with tempfile.TemporaryDirectory() as tmp:
+        app = Tank(fname="peer_tank", output_dir=tmp)
+        argv = ["--disable-output", "-q", "-d", tmp] + (["--openmp"] if openmp else [])
+        t0 = time.perf_counter()
+        app.setup(argv)
+        t1 = time.perf_counter()
+        app.solve()
+        t2 = time.perf_counter()
+    t = np.asarray(rec["t"])
+    pb = np.asarray(rec["p"])
+    n = int(r.shape[0])
+    p_th = rho0 * G * depth
+    pf = np.asarray(rec["pf"])
+    return {"code": "pysph-sisph", "n": n, "dt_mean": float(t[-1] / len(t)),
+            "steps": len(t), "wall_s": t2 - t1, "wall_per_sim_s": (t2 - t1) / t[-1],
+            "bottom_mean_pa": float(pb.mean()),
+            "bottom_rmse_pa": float(np.sqrt(np.mean((pb - p_th) ** 2))),
+            "max_speed": float(np.max(rec["vmax"])),
+            "bottom_alt_mean_pa": float(np.nanmean(pf)),
+            "bottom_alt_rmse_pa": float(np.sqrt(np.nanmean((pf - p_th) ** 2))),
+            "_t": t, "_p": pb, "_pf": pf,
+            "_setup_s": t1 - t0}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--dx", type=float, default=0.005)
+    ap.add_argument("--width", type=float, default=0.4)
+    ap.add_argument("--depth", type=float, default=0.1)
+    ap.add_argument("--t-end", type=float, default=0.4)
+    ap.add_argument("--dtype", default="float64", choices=["float32", "float64"])
+    ap.add_argument("--openmp", action="store_true", help="PySPH with OpenMP")
+    ap.add_argument("--skip-pysph", action="store_true")
+    ap.add_argument("--out", default="experiments/out/peer")
+    a = ap.parse_args()
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    sc = build_scene(a.dx, a.width, a.depth)
+    rows = []
+    if not a.skip_pysph:
+        rows.append(run_pysph(sc, a.t_end, a.dx, a.width, a.depth, a.openmp))
+    rows.append(run_jisph(sc, a.t_end, a.dtype))
+    p_th = sc.physics.rho0 * G * a.depth
+    print(f"hydrostatic tank {a.width} x {a.depth} m, dx = {a.dx}, t_end = {a.t_end} s, "
+          f"rho0 g H = {p_th:.1f} Pa, jisph dtype {a.dtype}")
+    print(" ".join(f"{c:>14s}" for c in COLUMNS))
+    for r in rows:
+        print(" ".join(f"{r[c]:>14}" if isinstance(r[c], str | int) else f"{r[c]:>14.5g}"
+                       for c in COLUMNS))
+    by = {r["code"]: r for r in rows}
+    if "pysph-sisph" in by:
+        ratio = by["pysph-sisph"]["wall_per_sim_s"] / by["jisph"]["wall_per_sim_s"]
+        print(f"wall per simulated second, PySPH / jisph = {ratio:.3g}")
+        print(f"PySPH setup (code generation + compile) {by['pysph-sisph']['_setup_s']:.1f} s")
+    j = by["jisph"]
+    print(f"jisph cold (first) run: {j['_cold_wall_s']:.1f} s wall for {j['_cold_sim_s']:.3g} s "
+          f"simulated (includes jit); mid probe mean {j['_mid_mean_pa']:.1f} Pa "
+          f"(theory {p_th / 2:.1f})")
+    with open(out / "peer_pysph.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=COLUMNS, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for r in rows:
+        ax.plot(r["_t"], r["_p"], lw=0.8, label=f"{r['code']} wall particle (n = {r['n']})")
+        if "_pf" in r:
+            ax.plot(r["_t"], r["_pf"], lw=0.8, label=f"{r['code']} bottom fluid row + ρ0 g y")
+    ax.axhline(p_th, color="k", ls="--", lw=0.8, label=r"$\rho_0 g H$")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("bottom-centre pressure [Pa]")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "peer_pysph.png", dpi=120)
+    print(f"wrote {out / 'peer_pysph.csv'} and {out / 'peer_pysph.png'}")
+
+
+if __name__ == "__main__":
+    main()
