@@ -21,7 +21,7 @@ and compiled, is reported apart).
 
 PySPH is an optional extra (``pip install -e .[peer]``; it builds from the sdist with Cython, a
 C compiler and cyarray/compyle; see the report). Run, e.g.:
-    python experiments/peer_pysph.py --t-end 0.4 --out experiments/out/peer
+    python experiments/peer_pysph.py --t-end 0.5 --t-min 0.25 --out experiments/out/peer
 """
 
 from __future__ import annotations
@@ -66,12 +66,13 @@ def run_jisph(sc, t_end: float, dtype: str) -> dict:
             "max_speed": float(np.max(res.info["max_speed"])),
             "bottom_alt_mean_pa": float(pi.mean()),
             "bottom_alt_rmse_pa": float(np.sqrt(np.mean((pi - p_th) ** 2))),
-            "_t": t, "_p": pb, "_cold_wall_s": float(cold.wall_seconds),
+            "_t": t, "_p": pb, "_palt": pi, "_cold_wall_s": float(cold.wall_seconds),
             "_cold_sim_s": float(np.asarray(cold.time)[-1]),
             "_mid_mean_pa": float(np.mean(res.probes["mid"]))}
 
 
-def run_pysph(sc, t_end: float, dx: float, width: float, depth: float, openmp: bool) -> dict:
+def run_pysph(sc, t_end: float, dx: float, width: float, depth: float, openmp: bool,
+              tol: float = 0.05, dt: float | None = None) -> dict:
     try:
         from pysph.base.kernels import WendlandQuintic
         from pysph.base.utils import get_particle_array
@@ -89,7 +90,7 @@ def run_pysph(sc, t_end: float, dx: float, width: float, depth: float, openmp: b
     h = hdx * dx
     vref = math.sqrt(2 * G * depth)
     c0 = 10 * vref
-    dt = 0.125 * h / vref
+    dt = 0.125 * h / vref if dt is None else dt
     r = np.asarray(sc.r)
     fl = np.asarray(sc.kind) == 0
     xc = 0.5 * width
@@ -101,7 +102,7 @@ def run_pysph(sc, t_end: float, dx: float, width: float, depth: float, openmp: b
         def create_scheme(self):
             return SISPHScheme(
                 fluids=["fluid"], solids=["boundary"], dim=2, nu=nu, c0=c0, rho0=rho0,
-                alpha=0.05, gy=-G, pref=rho0 * c0**2, internal_flow=False,
+                alpha=0.05, gy=-G, pref=rho0 * c0**2, internal_flow=False, tolerance=tol,
                 hg_correction=True, gtvf=True, symmetric=True)
 
         def configure_scheme(self):
@@ -147,7 +148,7 @@ def run_pysph(sc, t_end: float, dx: float, width: float, depth: float, openmp: b
             "max_speed": float(np.max(rec["vmax"])),
             "bottom_alt_mean_pa": float(np.nanmean(pf)),
             "bottom_alt_rmse_pa": float(np.sqrt(np.nanmean((pf - p_th) ** 2))),
-            "_t": t, "_p": pb, "_pf": pf,
+            "_t": t, "_p": pb, "_pf": pf, "_palt": pf,
             "_setup_s": t1 - t0}
 
 
@@ -157,9 +158,13 @@ def main() -> None:
     ap.add_argument("--width", type=float, default=0.4)
     ap.add_argument("--depth", type=float, default=0.1)
     ap.add_argument("--t-end", type=float, default=0.4)
+    ap.add_argument("--t-min", type=float, default=0.0, help="error window starts here [s]")
     ap.add_argument("--dtype", default="float64", choices=["float32", "float64"])
     ap.add_argument("--openmp", action="store_true", help="PySPH with OpenMP")
+    ap.add_argument("--pysph-tol", type=float, default=0.05, help="SISPH tolerance (its default)")
+    ap.add_argument("--pysph-dt", type=float, default=None, help="default 0.125 h / sqrt(2 g H)")
     ap.add_argument("--skip-pysph", action="store_true")
+    ap.add_argument("--skip-jisph", action="store_true")
     ap.add_argument("--out", default="experiments/out/peer")
     a = ap.parse_args()
     out = Path(a.out)
@@ -167,24 +172,34 @@ def main() -> None:
     sc = build_scene(a.dx, a.width, a.depth)
     rows = []
     if not a.skip_pysph:
-        rows.append(run_pysph(sc, a.t_end, a.dx, a.width, a.depth, a.openmp))
-    rows.append(run_jisph(sc, a.t_end, a.dtype))
+        rows.append(run_pysph(sc, a.t_end, a.dx, a.width, a.depth, a.openmp, a.pysph_tol,
+                              a.pysph_dt))
+    if not a.skip_jisph:
+        rows.append(run_jisph(sc, a.t_end, a.dtype))
     p_th = sc.physics.rho0 * G * a.depth
+    for r in rows:  # errors over t >= t_min
+        sel = r["_t"] >= a.t_min
+        for key, v in (("bottom", r["_p"][sel]), ("bottom_alt", r["_palt"][sel])):
+            r[f"{key}_mean_pa"] = float(np.nanmean(v))
+            r[f"{key}_rmse_pa"] = float(np.sqrt(np.nanmean((v - p_th) ** 2)))
     print(f"hydrostatic tank {a.width} x {a.depth} m, dx = {a.dx}, t_end = {a.t_end} s, "
-          f"rho0 g H = {p_th:.1f} Pa, jisph dtype {a.dtype}")
+          f"rho0 g H = {p_th:.1f} Pa, jisph dtype {a.dtype}, PySPH tol {a.pysph_tol}; "
+          f"errors over t >= {a.t_min} s")
     print(" ".join(f"{c:>14s}" for c in COLUMNS))
     for r in rows:
         print(" ".join(f"{r[c]:>14}" if isinstance(r[c], str | int) else f"{r[c]:>14.5g}"
                        for c in COLUMNS))
     by = {r["code"]: r for r in rows}
-    if "pysph-sisph" in by:
+    if "pysph-sisph" in by and "jisph" in by:
         ratio = by["pysph-sisph"]["wall_per_sim_s"] / by["jisph"]["wall_per_sim_s"]
         print(f"wall per simulated second, PySPH / jisph = {ratio:.3g}")
+    if "pysph-sisph" in by:
         print(f"PySPH setup (code generation + compile) {by['pysph-sisph']['_setup_s']:.1f} s")
-    j = by["jisph"]
-    print(f"jisph cold (first) run: {j['_cold_wall_s']:.1f} s wall for {j['_cold_sim_s']:.3g} s "
-          f"simulated (includes jit); mid probe mean {j['_mid_mean_pa']:.1f} Pa "
-          f"(theory {p_th / 2:.1f})")
+    if "jisph" in by:
+        j = by["jisph"]
+        print(f"jisph cold (first) run: {j['_cold_wall_s']:.1f} s wall for {j['_cold_sim_s']:.3g}"
+              f" s simulated (includes jit); mid probe mean {j['_mid_mean_pa']:.1f} Pa "
+              f"(theory {p_th / 2:.1f})")
     with open(out / "peer_pysph.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=COLUMNS, extrasaction="ignore")
         w.writeheader()
