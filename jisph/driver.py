@@ -283,6 +283,10 @@ class Simulation:
                     if resumed_writer
                     else float(state.t) + (snapshot_every or np.inf)
                 )
+            def mark(force: bool = False) -> None:
+                ckpt.mark(state, nbrs, next_snapshot=next_snap, cg_failures=cg_failures,
+                          reallocations=reallocations, force=force)
+
             if checkpoint is not None:
                 from jisph.checkpoint import Checkpointer
 
@@ -296,14 +300,7 @@ class Simulation:
                     params=params,
                     writer=writer,
                 )
-                ckpt.mark(
-                    state,
-                    nbrs,
-                    next_snapshot=next_snap,
-                    cg_failures=cg_failures,
-                    reallocations=reallocations,
-                    force=True,
-                )
+                mark(force=True)
             while float(state.t) < t_end * (1 - 8 * float(jnp.finfo(self.dtype).eps)):
                 chunk = self.chunk_fn(t_end, chunk_steps)
                 new_state, new_nbrs, infos, pvals = chunk(state, nbrs, params)
@@ -376,25 +373,13 @@ class Simulation:
                         f"CG {np.mean(infos.cg_iters[active]):.0f} it"
                     )
                 if ckpt is not None:
-                    ckpt.mark(
-                        state,
-                        nbrs,
-                        next_snapshot=next_snap,
-                        cg_failures=cg_failures,
-                        reallocations=reallocations,
-                    )
+                    mark()
             if writer is not None:
                 last = writer.f["snapshots/step"]
                 if last.shape[0] == 0 or int(last[-1]) != int(state.step):
                     writer.snapshot(float(state.t), int(state.step), state.particles)
             if ckpt is not None:
-                ckpt.mark(
-                    state,
-                    nbrs,
-                    next_snapshot=next_snap,
-                    cg_failures=cg_failures,
-                    reallocations=reallocations,
-                )
+                mark()
             status = "complete"
         finally:
             if bar is not None:
