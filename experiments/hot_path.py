@@ -1,11 +1,19 @@
 """Measured gains of the hot-path choices (issue 6 item 4), each against its alternative.
 
 Scene: hydrostatic tank 0.4 m × 0.1 m at dx = 5 mm (~1 700 particles), MODEL1, float32, 0.05 s
-(200 steps) after a compile run. Variants:
+(200 steps), best of 3 timed runs after a compile run. Variants:
 - neighbour reuse with a skin (default 0.5h) against skin → 0 (the list is rebuilt every step);
 - warm-started PCG (x0 = p^n) against a cold start (x0 = 0);
 - Jacobi preconditioner against none;
-- per-scene specialisation: the same tank without viscosity (ν = 0 builds no viscous term).
+- per-scene specialisation: the same tank without viscosity (ν = 0 builds no viscous term);
+- per-step precomputed pair coefficients: the PPE's Laplacian weights a_ij are built once per
+  step, against a matrix-free operator that rebuilds them from the pair distances inside every
+  CG iteration (what a naive matrix-free matvec does);
+- the pairs inside the support packed into fewer slots each step (operators.compact_neighbours)
+  against every pair sum running over all of the skinned list's slots (the profile,
+  experiments/profile_step.py, puts 69 % of a step in the PCG solve, whose matvec costs in
+  proportion to the slots, and 2.5× more slots than pairs inside 2h).
+--width widens the tank (4.0 m: 18 539 particles) to see what the choices give at larger N.
 Writes hot_path.csv (variant, steps_per_s, cg_mean, speedup) and prints the table.
     python experiments/hot_path.py --out experiments/out/hot_path
 """
@@ -22,16 +30,21 @@ import jax.numpy as jnp
 import numpy as np
 
 import jisph
-from jisph import ppe
+from jisph import kernel, ppe
+from jisph import operators as ops
 from jisph.scenes import hydrostatic
 
 
-def _timed(sim, t_end):
+def _timed(sim, t_end, repeat: int = 3):
+    """Best of ``repeat`` timed runs after a compile run: timings on this machine vary by
+    ±20 % from run to run, and the best is the least disturbed."""
     sim.run(t_end, progress=False, chunk_steps=100)  # compile
-    t0 = time.perf_counter()
-    res = sim.run(t_end, progress=False, chunk_steps=100)
-    wall = time.perf_counter() - t0
-    return res.steps / wall, float(np.mean(res.info["cg_iters"]))
+    walls = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        res = sim.run(t_end, progress=False, chunk_steps=100)
+        walls.append(time.perf_counter() - t0)
+    return res.steps / min(walls), float(np.mean(res.info["cg_iters"]))
 
 
 def main() -> None:
@@ -39,13 +52,14 @@ def main() -> None:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="experiments/out/hot_path")
     ap.add_argument("--t-end", type=float, default=0.05)
+    ap.add_argument("--width", type=float, default=0.4, help="tank width [m]")
     a = ap.parse_args()
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     m = jisph.MODEL1
 
     def scene(**kw):
-        return hydrostatic.build(model=m, dx=0.005, width=0.4, **kw)
+        return hydrostatic.build(model=m, dx=0.005, width=a.width, **kw)
 
     rows = []
 
@@ -74,6 +88,41 @@ def main() -> None:
         record("CG without preconditioner", jisph.Simulation(scene(), m, dtype="float32"))
     finally:
         ppe.pcg = pcg
+    lap_w, make_op = ops.laplacian_weights, ppe.make_operator
+    try:
+        held = {}
+
+        def keep_inputs(pr, variant, **kw):
+            held["args"] = (pr, variant, kw)  # trace-time: the pairs of this step
+            return lap_w(pr, variant, **kw)
+
+        def recomputing_operator(sys_):
+            _, diag = make_op(sys_)
+            pr, variant, kw = held["args"]
+
+            def matvec(x):
+                # the weights from the distances again, as a matrix-free matvec without a cache
+                r = pr.r + 0.0 * x[0]  # depend on the iterate so XLA cannot hoist the rebuild
+                pr_x = pr._replace(r=r, f=kernel.f(r, kw["h"]) * pr.valid,
+                                   d2w=kernel.d2w(r, kw["h"]) * pr.valid)
+                a_x = lap_w(pr_x, variant, **kw)
+                a_x = jnp.where(sys_.a == 0, 0.0, a_x)  # the same masks as the cached weights
+                return make_op(sys_._replace(a=a_x))[0](x)
+
+            return matvec, diag
+
+        ops.laplacian_weights = keep_inputs
+        ppe.make_operator = recomputing_operator
+        record("pair weights rebuilt every CG iteration",
+               jisph.Simulation(scene(), m, dtype="float32"))
+    finally:
+        ops.laplacian_weights, ppe.make_operator = lap_w, make_op
+    pack = ops.compact_neighbours
+    try:
+        ops.compact_neighbours = lambda r, idx, cutoff, k_s: (idx, jnp.asarray(False))
+        record("all slots (no support packing)", jisph.Simulation(scene(), m, dtype="float32"))
+    finally:
+        ops.compact_neighbours = pack
     record("no viscosity (nu = 0 specialised)",
            jisph.Simulation(scene(nu=0.0), m, dtype="float32"))
     base = rows[0]["steps_per_s"]

@@ -7,6 +7,7 @@ configuration. Sign convention: r_ij = r_i − r_j and ∇_iW_ij = F_ij r_ij wit
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import jax.numpy as jnp
@@ -49,6 +50,28 @@ def make_pairs(r: Array, idx: Array, h: float) -> Pairs:
         f=jnp.where(valid, kernel.f(dist, h), zero),
         d2w=jnp.where(valid, kernel.d2w(dist, h), zero),
     )
+
+
+def support_slots(k: int, cutoff: float, reach: float) -> int:
+    """Slots for the pairs inside the support, from the list's K slots over cutoff + skin:
+    the area ratio (cutoff/reach)² of K, as the list itself was sized by jax-md."""
+    return max(1, min(k, int(math.ceil(k * (cutoff / reach) ** 2))))
+
+
+def compact_neighbours(r: Array, idx: Array, cutoff: float, k_s: int) -> tuple[Array, Array]:
+    """The neighbours of each row that lie inside ``cutoff``, packed into k_s slots.
+
+    A skinned list carries every pair within cutoff + skin, about 2.5× the pairs inside the
+    support at skin 0.5h; every pair sum (the PPE matvec above all) costs in proportion to the
+    slots. Returns the (N, k_s) index (padding N) and whether some row had more than k_s.
+    """
+    n = r.shape[0]
+    rij = r[:, None, :] - gather(r, idx)
+    inside = (idx < n) & (jnp.sum(rij * rij, axis=-1) < cutoff * cutoff)
+    pos = jnp.where(inside, jnp.cumsum(inside, axis=1) - 1, k_s)
+    rows = jnp.arange(n)[:, None]
+    packed = jnp.full((n, k_s), n, idx.dtype).at[rows, pos].set(idx, mode="drop")
+    return packed, jnp.any(jnp.sum(inside, axis=1) > k_s)
 
 
 def grad_w(pr: Pairs) -> Array:

@@ -17,6 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
+from jax_md.partition import PEC
 
 from jisph import operators as ops
 from jisph import ppe, rigid
@@ -206,6 +207,16 @@ def make_step(
         return jnp.concatenate(vals)[jnp.asarray(inverse_order)]
 
     t_end_slack = 8 * float(jnp.finfo(dtype).eps) * (t_end if t_end is not None else 0.0)
+    reach = search.cutoff + search.skin
+
+    def support_pairs(r, nbrs):
+        """Pairs inside 2h, packed (issue 6: the slots set every pair sum's cost). A row with
+        more than the packed slots flags the list as overflowed, so the driver reallocates it
+        larger, which also enlarges the packing, and redoes the chunk."""
+        k_s = ops.support_slots(nbrs.idx.shape[1], 2.0 * h, reach)
+        idx, over = ops.compact_neighbours(r, nbrs.idx, 2.0 * h, k_s)
+        nbrs = nbrs.set(error=nbrs.error.update(PEC.NEIGHBOR_LIST_OVERFLOW, over))
+        return ops.make_pairs(r, idx, h), nbrs
 
     def step(state: SimState, nbrs, params: ModelParams):
         pn = state.particles
@@ -223,7 +234,7 @@ def make_step(
 
         # 0–1: neighbours and ECS ingredients at level n
         nbrs = update_nbrs(pn.r, nbrs)
-        pr_n = ops.make_pairs(pn.r, nbrs.idx, h)
+        pr_n, nbrs = support_pairs(pn.r, nbrs)
         rho_n = ops.summation_density(pr_n, pn.m, h)
         e = (rho_n - rho0) / rho0
         e = jnp.where(rho_n < params.beta * rho0, 0.0, e)  # deficient at the surface
@@ -244,7 +255,7 @@ def make_step(
 
         # 3: neighbours, density and free surface at r*
         nbrs = update_nbrs(r_star, nbrs)
-        pr = ops.make_pairs(r_star, nbrs.idx, h)
+        pr, nbrs = support_pairs(r_star, nbrs)
         rho_s = ops.summation_density(pr, pn.m, h)
         surface = ppe.free_surface(rho_s, kind_j, params.beta, rho0)
         if model.surface_divr is not None:

@@ -166,3 +166,40 @@ def test_cli_errors(args, words, capsys, tmp_path):
     rc = main([*args, "--out", str(tmp_path), "--quiet"])
     assert rc == 2
     assert words in capsys.readouterr().err
+
+
+def test_support_packing_keeps_exactly_the_pairs_inside_the_support():
+    from jisph import operators as ops
+
+    rng = np.random.default_rng(0)
+    r = jnp.asarray(rng.uniform(0, 0.1, size=(60, 2)))
+    n = r.shape[0]
+    idx = jnp.asarray(np.where(np.eye(n, dtype=bool), n, np.arange(n)[None, :]))  # all pairs
+    cutoff = 0.03
+    packed, over = ops.compact_neighbours(r, idx, cutoff, 40)
+    d = np.linalg.norm(np.asarray(r)[:, None] - np.asarray(r)[None], axis=-1)
+    for i in range(n):
+        want = set(np.flatnonzero((d[i] < cutoff) & (np.arange(n) != i)))
+        got = [int(j) for j in np.asarray(packed[i]) if j < n]
+        assert len(got) == len(want) and set(got) == want
+    assert not bool(over)
+    k_max = int(np.max(np.sum((d < cutoff) & ~np.eye(n, dtype=bool), axis=1)))
+    _, over = ops.compact_neighbours(r, idx, cutoff, k_max - 1)
+    assert bool(over)  # one slot short: reported, never silently dropped
+
+
+def test_support_packing_overflow_is_recovered(monkeypatch):
+    """Too few packed slots flags the list as overflowed; the driver enlarges it and redoes
+    the chunk, and the run matches one with ample slots."""
+    from jisph import operators as ops
+
+    scene = hydrostatic.build(model=jisph.MODEL1, dx=0.02, width=0.2, jitter=0.2, seed=3)
+    ample = jisph.Simulation(scene, jisph.MODEL1).run(0.02, progress=False, chunk_steps=5)
+    slots = ops.support_slots
+    monkeypatch.setattr(ops, "support_slots", lambda k, c, r: max(1, slots(k, c, r) - 12))
+    tight = jisph.Simulation(scene, jisph.MODEL1)
+    res = tight.run(0.02, progress=False, chunk_steps=5)
+    assert res.reallocations >= 1 and ample.reallocations == 0
+    np.testing.assert_allclose(
+        np.asarray(res.state.particles.r), np.asarray(ample.state.particles.r), rtol=0, atol=1e-12
+    )
