@@ -9,8 +9,9 @@ Scene: hydrostatic tank 0.4 m × 0.1 m at dx = 5 mm (~1 700 particles), MODEL1, 
 - per-step precomputed pair coefficients: the PPE's Laplacian weights a_ij are built once per
   step, against a matrix-free operator that rebuilds them from the pair distances inside every
   CG iteration (what a naive matrix-free matvec does);
-- the pairs inside the support packed into fewer slots each step (operators.compact_neighbours)
-  against every pair sum running over all of the skinned list's slots (the profile,
+- the pairs inside the support packed into fewer slots each step (operators.compact_neighbours,
+  on by default from step.PACK_MIN_PARTICLES particles) against every pair sum running over all
+  of the skinned list's slots (the profile,
   experiments/profile_step.py, puts 69 % of a step in the PCG solve, whose matvec costs in
   proportion to the slots, and 2.5× more slots than pairs inside 2h).
 --width widens the tank (4.0 m: 18 539 particles) to see what the choices give at larger N.
@@ -68,7 +69,8 @@ def main() -> None:
         rows.append({"variant": name, "steps_per_s": sps, "cg_mean": cg})
         print(f"{name:34s} {sps:7.1f} steps/s  CG {cg:6.1f}/step", flush=True)
 
-    record("default (skin 0.5h, warm, Jacobi)", jisph.Simulation(scene(), m, dtype="float32"))
+    record("default (skin 0.5h, warm, Jacobi, packing by N)",
+           jisph.Simulation(scene(), m, dtype="float32"))
     record("skin 1e-6 h (rebuild every step)",
            jisph.Simulation(scene(), m, dtype="float32", skin=1e-6 * 0.0065))
     solve, pcg = ppe.solve, ppe.pcg
@@ -117,12 +119,11 @@ def main() -> None:
                jisph.Simulation(scene(), m, dtype="float32"))
     finally:
         ops.laplacian_weights, ppe.make_operator = lap_w, make_op
-    pack = ops.compact_neighbours
-    try:
-        ops.compact_neighbours = lambda r, idx, cutoff, k_s: (idx, jnp.asarray(False))
-        record("all slots (no support packing)", jisph.Simulation(scene(), m, dtype="float32"))
-    finally:
-        ops.compact_neighbours = pack
+    from jisph.step import PACK_MIN_PARTICLES
+
+    packs = scene().n >= PACK_MIN_PARTICLES  # what the default does at this N
+    record("all slots (no support packing)" if packs else "pairs inside 2h packed (forced)",
+           jisph.Simulation(scene(), m, dtype="float32", pack_pairs=not packs))
     record("no viscosity (nu = 0 specialised)",
            jisph.Simulation(scene(nu=0.0), m, dtype="float32"))
     base = rows[0]["steps_per_s"]

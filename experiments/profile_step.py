@@ -51,7 +51,7 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     model = jisph.MODEL1
     sc = hydrostatic.build(model=model, dx=0.005, width=0.4)
-    sim = jisph.Simulation(sc, model, dtype=a.dtype)
+    sim = jisph.Simulation(sc, model, dtype=a.dtype, pack_pairs=True)  # the packed step
     st = sim.run(0.05, progress=False, chunk_steps=100).state
     step = sim.make_step(None)
     nbrs = sim.search.allocate(st.particles.r)

@@ -89,8 +89,12 @@ class Simulation:
         dtype: str = "float64",
         skin: float | None = None,
         capacity_multiplier: float = 1.3,
+        pack_pairs: bool | None = None,
     ):
+        """pack_pairs: pack the pairs inside the support each step (see step.make_step;
+        None: only from PACK_MIN_PARTICLES particles on, where it was measured to pay)."""
         self.scene = scene
+        self.pack_pairs = pack_pairs
         self.model = model
         self.dtype_name = dtype
         self.dtype = _resolve_dtype(dtype)
@@ -164,6 +168,7 @@ class Simulation:
             t_end=t_end,
             dtype=self.dtype,
             body=s.body,
+            pack_pairs=self.pack_pairs,
         )
 
     def chunk_fn(self, t_end: float, n_steps: int):

@@ -75,6 +75,9 @@ class Probe(NamedTuple):
     offset: float = 0.0
 
 
+PACK_MIN_PARTICLES = 4000
+
+
 def _default_tol(dtype) -> float:
     return 1e-8 if jnp.dtype(dtype) == jnp.float64 else 1e-6
 
@@ -91,6 +94,7 @@ def make_step(
     dtype=jnp.float64,
     neighbour_update: Callable | None = None,
     body: rigid.BodySpec | None = None,
+    pack_pairs: bool | None = None,
 ) -> Callable:
     """Build ``step(state, nbrs, params) -> (state, nbrs, info, probe_values)``.
 
@@ -101,6 +105,10 @@ def make_step(
     [m]); jisph.ensemble passes one that decides rebuild-or-not once for a vmapped batch.
     body: the rigid body's static description, required when kind has BODY particles (then
     ``state.body`` carries its traced state, see :mod:`jisph.rigid`).
+    pack_pairs: pack the pairs inside the support 2h into fewer slots once per step, for the
+    PPE, the corrector and DS (the skinned list has ~2.5× more slots than pairs inside 2h, and
+    the PCG solve is most of a step). None: pack from PACK_MIN_PARTICLES particles on; below,
+    the packing's scatter costs more than it saves (measured: experiments/hot_path.py).
     """
     kind = np.asarray(kind)
     update_nbrs = search.update if neighbour_update is None else neighbour_update
@@ -208,11 +216,15 @@ def make_step(
 
     t_end_slack = 8 * float(jnp.finfo(dtype).eps) * (t_end if t_end is not None else 0.0)
     reach = search.cutoff + search.skin
+    if pack_pairs is None:
+        pack_pairs = len(kind) >= PACK_MIN_PARTICLES
 
     def support_pairs(r, nbrs):
         """Pairs inside 2h, packed (issue 6: the slots set every pair sum's cost). A row with
         more than the packed slots flags the list as overflowed, so the driver reallocates it
         larger, which also enlarges the packing, and redoes the chunk."""
+        if not pack_pairs:
+            return ops.make_pairs(r, nbrs.idx, h), nbrs
         k_s = ops.support_slots(nbrs.idx.shape[1], 2.0 * h, reach)
         idx, over = ops.compact_neighbours(r, nbrs.idx, 2.0 * h, k_s)
         nbrs = nbrs.set(error=nbrs.error.update(PEC.NEIGHBOR_LIST_OVERFLOW, over))
@@ -234,7 +246,8 @@ def make_step(
 
         # 0–1: neighbours and ECS ingredients at level n
         nbrs = update_nbrs(pn.r, nbrs)
-        pr_n, nbrs = support_pairs(pn.r, nbrs)
+        # level-n sums are three passes: packing them would cost more than it saves
+        pr_n = ops.make_pairs(pn.r, nbrs.idx, h)
         rho_n = ops.summation_density(pr_n, pn.m, h)
         e = (rho_n - rho0) / rho0
         e = jnp.where(rho_n < params.beta * rho0, 0.0, e)  # deficient at the surface

@@ -190,14 +190,16 @@ def test_support_packing_keeps_exactly_the_pairs_inside_the_support():
 
 def test_support_packing_overflow_is_recovered(monkeypatch):
     """Too few packed slots flags the list as overflowed; the driver enlarges it and redoes
-    the chunk, and the run matches one with ample slots."""
+    the chunk, and the run matches an unpacked one to round-off."""
     from jisph import operators as ops
 
     scene = hydrostatic.build(model=jisph.MODEL1, dx=0.02, width=0.2, jitter=0.2, seed=3)
-    ample = jisph.Simulation(scene, jisph.MODEL1).run(0.02, progress=False, chunk_steps=5)
+    ample = jisph.Simulation(scene, jisph.MODEL1, pack_pairs=False).run(
+        0.02, progress=False, chunk_steps=5
+    )
     slots = ops.support_slots
     monkeypatch.setattr(ops, "support_slots", lambda k, c, r: max(1, slots(k, c, r) - 12))
-    tight = jisph.Simulation(scene, jisph.MODEL1)
+    tight = jisph.Simulation(scene, jisph.MODEL1, pack_pairs=True)
     res = tight.run(0.02, progress=False, chunk_steps=5)
     assert res.reallocations >= 1 and ample.reallocations == 0
     np.testing.assert_allclose(
