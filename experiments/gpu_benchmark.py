@@ -3,7 +3,8 @@
 Needs a CUDA build of jaxlib (e.g. `pip install -U "jax[cuda12]==0.10.1"`) and a GPU; refuses
 with a clear message otherwise. Runs experiments/scaling.py with those sizes:
     python experiments/gpu_benchmark.py --out experiments/out/gpu
-Not yet run: no GPU was lent to the sessions so far.
+Not yet run on a GPU: no GPU was lent to the sessions so far. Checked end to end on the CPU with
+    python experiments/gpu_benchmark.py --allow-cpu --sizes 2e3,5e3 --steps 5 --out /tmp/gpu
 """
 
 import argparse
@@ -18,8 +19,10 @@ def main() -> None:
     ap.add_argument("--out", default="experiments/out/gpu")
     ap.add_argument("--sizes", default="1e5,1e6")
     ap.add_argument("--steps", type=int, default=50)
+    ap.add_argument("--allow-cpu", action="store_true",
+                    help="dry run on the CPU (with small --sizes) to check the script end to end")
     a = ap.parse_args()
-    if jax.default_backend() != "gpu":
+    if jax.default_backend() != "gpu" and not a.allow_cpu:
         raise SystemExit(f"no GPU: jax's default backend is {jax.default_backend()!r} "
                          "(install a CUDA jaxlib on a GPU machine)")
     sys.path.insert(0, str(Path(__file__).parent))

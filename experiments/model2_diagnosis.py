@@ -1,9 +1,9 @@
 """Why MODEL2 (GC without DS) goes unstable, and whether a safeguard cures it (issue 3 item 6).
 
 Runs the oscillating-gravity CASE3 tank with MODEL1, MODEL2 (GC, L = I below det M = 0.3),
-MODEL2 with the blended safeguard, and MODEL4, recording per step the max speed, min det M_i
-over the fluid and the probe error; writes model2_diagnosis.csv (one row per variant) and
-model2_diagnosis.png (time series).
+MODEL2 with the blended safeguard, MODEL2 with light Fickian shifting (A = 2, 10), and MODEL4,
+recording per step the max speed, min det M_i over the fluid and the probe error; writes
+model2_diagnosis.csv (one row per variant) and model2_diagnosis.png (time series).
     python experiments/model2_diagnosis.py [--dx 0.01] [--t-end 0.5] [--width 0.5]
 """
 
@@ -25,6 +25,9 @@ VARIANTS = {
     "MODEL1": jisph.MODEL1,
     "MODEL2": jisph.MODEL2,
     "MODEL2-blend": jisph.MODEL2.replace(name="MODEL2-blend", gc_safeguard="blend"),
+    # light Fickian shifting (Lind et al. 2012): keeps GC exact in the bulk, spreads clusters
+    "MODEL2-shift2": jisph.MODEL2.replace(name="MODEL2-shift2", shifting=2.0),
+    "MODEL2-shift10": jisph.MODEL2.replace(name="MODEL2-shift10", shifting=10.0),
     "MODEL4": jisph.MODEL4,
 }
 
