@@ -108,7 +108,7 @@ def make_step(
     pack_pairs: pack the pairs inside the support 2h into fewer slots once per step, for the
     PPE, the corrector and DS (the skinned list has ~2.5× more slots than pairs inside 2h, and
     the PCG solve is most of a step). None: pack from PACK_MIN_PARTICLES particles on; below,
-    the packing's scatter costs more than it saves (measured: experiments/hot_path.py).
+    the packing's scatter costs more than it saves (measured: experiments/packing_crossover.py).
     """
     kind = np.asarray(kind)
     update_nbrs = search.update if neighbour_update is None else neighbour_update
