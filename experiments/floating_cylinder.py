@@ -43,6 +43,8 @@ def main() -> None:
     p.add_argument("--models", default="MODEL1,MODEL2,MODEL3,MODEL4")
     p.add_argument("--equilibrium", action="store_true", help="y0 = 0 drift run (default 2 s)")
     p.add_argument("--dtype", default="float64", choices=["float32", "float64"])
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="override a field of every model (repeatable), e.g. --set nu_num=4e-3")
     p.add_argument("--out", default="experiments/out/floating")
     a = p.parse_args()
     dx = a.dx if a.dx is not None else fc.RADIUS / (4 if a.quick else 10)
@@ -58,7 +60,7 @@ def main() -> None:
     rows, curves = [], {}
     t_all = time.perf_counter()
     for name in [m.strip() for m in a.models.split(",") if m.strip()]:
-        model = jisph.get_model(name)
+        model = jisph.get_model(name, **jisph.model.parse_overrides(a.set))
         scene = fc.build(model=model, dx=dx, width=width, depth=depth,
                          y0=0.0 if a.equilibrium else fc.Y0)
         sim = jisph.Simulation(scene, model, dtype=a.dtype)

@@ -2,7 +2,7 @@
 
 __version__ = "0.1.0"
 
-from jisph.driver import RunResult, Simulation, SimulationError  # noqa: E402
+from jisph.driver import RunResult, Simulation, SimulationError, WallCrossingError  # noqa: E402
 from jisph.model import MODEL1, MODEL2, MODEL3, MODEL4, PRESETS, Model, get_model  # noqa: E402
 from jisph.scenes import SCENES, Scene, SceneBuilder, get_scene  # noqa: E402
 from jisph.state import Kind, Particles, SimState  # noqa: E402
@@ -10,5 +10,6 @@ from jisph.state import Kind, Particles, SimState  # noqa: E402
 __all__ = [
     "MODEL1", "MODEL2", "MODEL3", "MODEL4", "PRESETS", "Kind", "Model", "Particles",
     "RunResult", "SCENES", "Scene", "SceneBuilder", "SimState", "Simulation", "SimulationError",
+    "WallCrossingError",
     "__version__", "get_model", "get_scene",
 ]

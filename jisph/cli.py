@@ -36,6 +36,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="JSON run configuration {\"scene\": ..., \"model\": ..., \"dx\": ..., "
                         "\"t_end\": ...}; options given on the command line override it")
     r.add_argument("--model", default=None, help="MODEL1..MODEL4 (default MODEL1)")
+    r.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="override a model field (repeatable), e.g. --set nu_num=2e-3 --set "
+                        "density_relaxation=0.01 (README: quiet still water)")
     r.add_argument("--dx", type=float, default=None, help="particle spacing [m]")
     r.add_argument("--t-end", type=float, default=None, help="simulated end time [s] (default 2.0)")
     r.add_argument("--dtype", default=None, choices=["float32", "float64"],
@@ -69,6 +72,8 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--models", default="MODEL1,MODEL2,MODEL3,MODEL4")
     rp.add_argument("--cases", default="CASE1,CASE2,CASE3,CASE4")
     rp.add_argument("--dtype", default="float64", choices=["float32", "float64"])
+    rp.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                    help="override a field of every model (repeatable), as for run")
     rp.add_argument("--out", default="out/table1", help="output directory")
     bp = sub.add_parser("bench", help="speed against accuracy: models × resolutions × dtypes")
     bp.add_argument("--resolutions", default="10,20,40",
@@ -110,15 +115,16 @@ def _run(args) -> int:
     if args.dtype == "float64":
         jax.config.update("jax_enable_x64", True)
     from jisph.driver import Simulation
-    from jisph.model import get_model
+    from jisph.model import get_model, parse_overrides
     from jisph.plotting import plot_probes
     from jisph.scenes import build_scene
 
+    overrides = parse_overrides(args.set)
     if isinstance(args.model, dict):
-        opts = dict(args.model)
+        opts = {**args.model, **overrides}
         model = get_model(opts.pop("name", "MODEL1"), **opts)
     else:
-        model = get_model(args.model)
+        model = get_model(args.model, **overrides)
     scene = build_scene(
         args.scene, model, **{k: getattr(args, k) for k in ("dx", "case", "width", "depth")}
     )
@@ -168,11 +174,12 @@ def main(argv: list[str] | None = None) -> int:
 
             if args.dtype == "float64":
                 jax.config.update("jax_enable_x64", True)
+            from jisph.model import parse_overrides
             from jisph.table1 import reproduce
 
             reproduce(Path(args.out), dx=args.dx, t_end=args.t_end,
                       models=args.models.split(","), cases=args.cases.split(","),
-                      dtype=args.dtype)
+                      dtype=args.dtype, overrides=parse_overrides(args.set) or None)
             return 0
         if args.command == "bench":
             import jax

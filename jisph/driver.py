@@ -2,7 +2,8 @@
 
 Host-side checks after every jitted chunk (they cannot raise inside jit):
 neighbour/cell-list overflow → reallocate larger and redo the chunk; a particle outside the
-search box → DomainError; a non-finite state → SimulationError naming the step and time;
+search box → DomainError; a fluid particle through a tank wall → WallCrossingError; a
+non-finite state → SimulationError naming the step and time;
 a PCG solve that missed its tolerance → a warning (or an error) naming the step and time.
 """
 
@@ -32,6 +33,37 @@ DTYPES = ("float32", "float64")
 
 class SimulationError(RuntimeError):
     """The run cannot go on (non-finite state, failed solve with on_cg_failure='raise')."""
+
+
+class WallCrossingError(SimulationError):
+    """A fluid particle went through a tank wall (a blow-up: walls are impermeable)."""
+
+
+def wall_crossing(r: np.ndarray, kind: np.ndarray, tank: dict | None) -> str | None:
+    """Which fluid particle, if any, is past a tank wall line below the wall top (or anywhere,
+    for a closed tank), described in words; None when every fluid particle is inside.
+
+    A particle that went over the top of an open tank and fell outside is past the line too:
+    either way the fluid has left the tank, which no scene here expects.
+    """
+    if tank is None:
+        return None
+    x0, y0 = tank["x0"], tank["y0"]
+    x1, y1 = x0 + tank["width"], y0 + tank["height"]
+    rf = r[kind == Kind.FLUID]
+    below_top = np.ones(len(rf), bool) if tank.get("closed") else rf[:, 1] < y1
+    sides = {
+        "left": (rf[:, 0] < x0) & below_top,
+        "right": (rf[:, 0] > x1) & below_top,
+        "bottom": rf[:, 1] < y0,
+    }
+    if tank.get("closed"):
+        sides["lid"] = rf[:, 1] > y1
+    for name, bad in sides.items():
+        if np.any(bad):
+            i = int(np.flatnonzero(kind == Kind.FLUID)[np.argmax(bad)])
+            return f"fluid particle {i} at ({r[i, 0]:.6g}, {r[i, 1]:.6g}) is past the {name} wall"
+    return None
 
 
 class CGWarning(UserWarning):
@@ -363,6 +395,17 @@ class Simulation:
                             "chunk: the run has most likely blown up"
                         ) from exc
                     raise
+                crossed = wall_crossing(
+                    np.asarray(new_state.particles.r), self.scene.kind,
+                    self.scene.config.get("tank"),
+                )
+                if crossed is not None:
+                    self._record(writer, times, probe_rows, info_rows, infos, pvals, active, None)
+                    raise WallCrossingError(
+                        f"{crossed} at step {int(new_state.step)}, t = {float(new_state.t):.6g} s "
+                        f"(model {self.model.name}): the run has blown up; records up to this "
+                        "chunk are kept"
+                    )
                 self._record(writer, times, probe_rows, info_rows, infos, pvals, active, None)
                 steps_done += int(np.sum(active))
                 state, nbrs = new_state, new_nbrs

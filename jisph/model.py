@@ -66,6 +66,10 @@ class Model:
     clamp_negative: clamp negative pressure to 0 after the solve (off by default).
     shifting: Fickian particle-shifting coefficient A (Lind et al. 2012) applied after the
         corrector and DS, in [0, 100]; 0 (default, the paper's method) switches it off.
+    nu_num: numerical viscosity [m²/s] added to the scene's kinematic viscosity, in [0, 0.1];
+        0 (default, the paper's method) adds none. It damps the still-water instability
+        (README, *Quiet still water*): ≈ 2e-3 at dx = 5 mm; the growth rate scales as
+        sqrt(g/dx) and the damping as ν/dx², so the value needed scales as dx^1.5.
     """
 
     name: str = "custom"
@@ -85,6 +89,8 @@ class Model:
     courant: float = 0.1
     clamp_negative: bool = False
     shifting: float = 0.0
+    nu_num: float = 0.0
+    density_relaxation: float = 0.0
 
     def __post_init__(self):
         _check_choice("gradient", self.gradient, GRADIENTS)
@@ -102,6 +108,8 @@ class Model:
         _check_range("det_min", self.det_min, 0.0, 1.0, hi_open=True)
         _check_range("courant", self.courant, 0.0, 1.0, lo_open=True)
         _check_range("shifting", self.shifting, 0.0, 100.0)
+        _check_range("nu_num", self.nu_num, 0.0, 0.1)
+        _check_range("density_relaxation", self.density_relaxation, 0.0, 1.0)
         if self.ds and self.courant > 1.0 - self.alpha_ds:
             # SPEC §4: ordinary motion must not trigger DS.
             raise ValueError(
@@ -127,7 +135,13 @@ class Model:
             scheme += "-GC"
         if self.ds:
             scheme += "-DS"
-        return scheme
+        extras = [
+            f"{name} {value:g}"
+            for name, value in (("shifting", self.shifting), ("nu_num", self.nu_num),
+                                ("density_relaxation", self.density_relaxation))
+            if value > 0
+        ]
+        return scheme + (f" + {', '.join(extras)}" if extras else "")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -154,3 +168,33 @@ def get_model(name: str | Model, **overrides) -> Model:
     if unknown:
         raise ValueError(f"unknown model option(s): {', '.join(sorted(unknown))}")
     return base.replace(**overrides) if overrides else base
+
+
+def parse_overrides(items: list[str] | tuple[str, ...]) -> dict:
+    """Model overrides from ``FIELD=VALUE`` strings (the CLI's ``--set``), each value converted
+    to its field's type: ``beta=0.9``, ``ds=true``, ``laplacian=shao_lo``, ``kappa=none``."""
+    fields = {f.name: f for f in dataclasses.fields(Model)}
+    out: dict = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        key, raw = key.strip(), raw.strip()
+        if not sep or key not in fields:
+            raise ValueError(
+                f"--set {item!r}: expected FIELD=VALUE with FIELD one of {', '.join(fields)}"
+            )
+        default = fields[key].default
+        if raw.lower() == "none":
+            out[key] = None
+        elif isinstance(default, bool):
+            if raw.lower() not in ("true", "false", "1", "0"):
+                raise ValueError(f"--set {item!r}: {key} takes true or false")
+            out[key] = raw.lower() in ("true", "1")
+        elif isinstance(default, str):
+            out[key] = raw
+        else:
+            try:
+                out[key] = float(raw)
+            except ValueError:
+                raise ValueError(f"--set {item!r}: {key} takes a number") from None
+    return out
+

@@ -103,7 +103,8 @@ class NeighbourSearch:
         if np.any(bad):
             i = int(np.argmax(bad))
             raise DomainError(
-                f"particle {i} at {tuple(np.round(r[i], 6))} is outside the neighbour-search box "
+                f"particle {i} at ({r[i, 0]:.6g}, {r[i, 1]:.6g}) is outside the neighbour-search "
+                "box "
                 f"[{lo[0]:.4g}, {hi[0]:.4g}] x [{lo[1]:.4g}, {hi[1]:.4g}]{where}; "
                 "enlarge the scene's domain"
             )

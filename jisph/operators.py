@@ -110,6 +110,13 @@ def ecs_source(e: Array, d: Array, dt: Array) -> Array:
     return -(jnp.abs(e) * d + jnp.abs(d) * e) / dt
 
 
+def density_relaxation_source(e: Array, gamma: float, dt: Array) -> Array:
+    """S = −γ e/Δt² [1/s²]: the HS source of a compression rate γ ρ0 e/Δt, so a density
+    error e = (ρ^n − ρ0)/ρ0 relaxes at a rate γ/Δt even in a static state, where ECS
+    (∝ D) vanishes. Not part of the paper's method (Model.density_relaxation, README)."""
+    return -gamma * e / (dt * dt)
+
+
 def correction_matrix(pr: Pairs, volume: Array) -> Array:
     """M_i = Σ_j V_j ∇_iW_ij ⊗ (r_j − r_i), (N, 2, 2); ≈ +I in the bulk (SPEC §5.4)."""
     vj = gather(volume, pr.j) * pr.f  # V_j F_ij; the valid mask is inside f

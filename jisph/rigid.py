@@ -1,8 +1,15 @@
 """Rigid bodies made of particles, coupled to the fluid (SPEC §9.3).
 
-Coupling [CHOICE, SPEC §9.3]: **pressure forces integrated over the body particles + Newton's
-law** (the alternative, a passively-moving solid, is not implemented; see the floating-cylinder
-scene and tests/test_rigid_body.py for why this one suffices). A body is a moving wall: its outer
+Coupling [CHOICE, SPEC §9.3], ``BodySpec.coupling``: **"force"** (default) or **"passive"**.
+
+"passive" (the passively moving solid of Koshizuka et al. 1998): every body particle is solved
+with the fluid, as fluid, through the predictor, the PPE and the corrector; the body then takes
+the total of the corrector's pressure forces on its particles, F = −Σ_b m_b ⟨∇p/ρ⟩_b, and
+Newton's law with its own mass, and its particles are put back on the rigid motion. The PPE sees
+the body as fluid of density ρ0, so for ρ_b ≠ ρ0 the pressure around it is that of a body that
+moves like water for one step; the comparison of the two couplings is in README (*Rigid body*).
+
+"force": A body is a moving wall: its outer
 particle layer takes part in the PPE like a wall particle, its inner layers are dummies that
 carry the SPEC §6.2 extrapolation p_d = p_w + ρ0 (b − a_w)·(r_d − r_w), so the fluid sees a full
 kernel support. After the PPE, the pressure force of the fluid on the body,
@@ -33,6 +40,7 @@ from jax import Array
 from jisph import operators as ops
 
 DOFS = ("x", "y", "rotation")
+COUPLINGS = ("force", "passive")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -42,7 +50,8 @@ class BodySpec:
     mass [kg/m] and inertia [kg m²/m] about ``centre`` (the initial centre of mass [m]);
     dof: which of (x, y, rotation) are free (all False: a fixed body whose force is measured);
     added_mass [kg/m] and added_inertia [kg m²/m]: the stabilising filter weights (module
-    docstring), ≥ 0; velocity [m/s] and omega [rad/s]: the initial motion.
+    docstring), ≥ 0; velocity [m/s] and omega [rad/s]: the initial motion; coupling:
+    ``"force"`` (a moving wall, default) or ``"passive"`` (solved as fluid, then rigidified).
     """
 
     mass: float
@@ -53,8 +62,13 @@ class BodySpec:
     added_inertia: float = 0.0
     velocity: tuple[float, float] = (0.0, 0.0)
     omega: float = 0.0
+    coupling: str = "force"
 
     def __post_init__(self):
+        if self.coupling not in COUPLINGS:
+            raise ValueError(
+                f"coupling = {self.coupling!r} is not one of {', '.join(COUPLINGS)}"
+            )
         if not self.mass > 0:
             raise ValueError(f"mass = {self.mass} must be > 0 (kg/m)")
         if not self.inertia > 0:
@@ -162,6 +176,17 @@ def pressure_force(
     arm = ops.gather(r, pr.j) - centre
     torque = jnp.sum(arm[..., 0] * f_ib[..., 1] - arm[..., 1] * f_ib[..., 0])
     return jnp.sum(f_ib, axis=(0, 1)), torque
+
+
+def passive_force(
+    grad_p: Array, m: Array, *, body: Array, r: Array, centre: Array
+) -> tuple[Array, Array]:
+    """Force [N/m] (2,) and torque [N m/m] on a passively moving body: the corrector's pressure
+    forces −m_b ⟨∇p/ρ⟩_b summed over its particles (which were solved as fluid)."""
+    f_b = jnp.where(body[:, None], -m[:, None] * grad_p, 0.0)
+    arm = r - centre
+    torque = jnp.sum(arm[:, 0] * f_b[:, 1] - arm[:, 1] * f_b[:, 0])
+    return jnp.sum(f_b, axis=0), torque
 
 
 def advance(

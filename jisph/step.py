@@ -126,26 +126,36 @@ def make_step(
             raise ValueError("body (a jisph.rigid.BodySpec) is required: kind has BODY particles")
         if wall_of is None:
             raise ValueError("wall_of is required when the scene has BODY particles")
-        body_dummy_np = body_np & (np.asarray(wall_of) != np.arange(len(kind)))
+        passive = body.coupling == "passive"
         body_idx = jnp.asarray(np.flatnonzero(body_np))
-        has_walls = True
-        has_dummies = has_dummies or bool(np.any(body_dummy_np))
+        if passive:  # every body particle is solved as fluid: no body dummies, not a wall
+            body_dummy_np = np.zeros(len(kind), bool)
+        else:
+            body_dummy_np = body_np & (np.asarray(wall_of) != np.arange(len(kind)))
+            has_walls = True
+            has_dummies = has_dummies or bool(np.any(body_dummy_np))
     else:
+        passive = False
         body_dummy_np = np.zeros(len(kind), bool)
     # --- end rigid body
     if has_dummies and wall_of is None:
         raise ValueError("wall_of is required when the scene has dummy particles")
-    wall_of_j = jnp.asarray(wall_of if wall_of is not None else np.arange(len(kind)))
+    wall_of_np = np.arange(len(kind)) if wall_of is None else np.array(wall_of)
+    if passive:  # no body particle is slaved to another
+        wall_of_np[body_np] = np.flatnonzero(body_np)
+    wall_of_j = jnp.asarray(wall_of_np)
     tol = physics.cg_tol if physics.cg_tol is not None else _default_tol(dtype)
     gravity = physics.gravity
-    nu = physics.nu
+    nu = physics.nu + model.nu_num  # the model's numerical viscosity adds to the fluid's
     fluid_np = kind == Kind.FLUID
     kind_j = jnp.asarray(kind, dtype=jnp.int32)
     fluid = jnp.asarray(fluid_np)
     ppe_j = ppe.in_ppe(kind_j) & ~jnp.asarray(body_dummy_np)
     dummy = (kind_j == Kind.DUMMY) | jnp.asarray(body_dummy_np)
-    boundary = (kind_j == Kind.WALL) | dummy | jnp.asarray(body_np)
+    boundary = (kind_j == Kind.WALL) | dummy | (jnp.asarray(body_np) & (not passive))
     body_j = jnp.asarray(body_np)
+    # what the predictor, the PPE rows and the corrector treat as fluid (a passive body too)
+    solved = fluid | (body_j & passive)
     body_probes = [p for p in probes if p.quantity != "pressure"]
     if body_probes and not has_body:
         raise ValueError(f"probe {body_probes[0].name!r} records a body quantity: no body")
@@ -258,13 +268,14 @@ def make_step(
         acc = jnp.broadcast_to(g, pn.u.shape)
         if nu > 0:
             acc = acc + ops.viscous_acceleration(pr_n, pn.u, rho_n, pn.m, nu, h)
-        u_star = jnp.where(fluid[:, None], pn.u + dt * acc, pn.u)
-        r_star = jnp.where(fluid[:, None], pn.r + dt * u_star, pn.r)
-        if has_body:  # the body moves with its level-n velocity
+        u_star = jnp.where(solved[:, None], pn.u + dt * acc, pn.u)
+        r_star = jnp.where(solved[:, None], pn.r + dt * u_star, pn.r)
+        if has_body:  # a moving wall moves with its level-n velocity; a passive body as fluid
             body_pred = rigid.predict(state.body, dt)
-            rb, ub = rigid.kinematics(body_pred)
-            r_star = r_star.at[body_idx].set(rb)
-            u_star = u_star.at[body_idx].set(ub)
+            if not passive:
+                rb, ub = rigid.kinematics(body_pred)
+                r_star = r_star.at[body_idx].set(rb)
+                u_star = u_star.at[body_idx].set(ub)
 
         # 3: neighbours, density and free surface at r*
         nbrs = update_nbrs(r_star, nbrs)
@@ -297,6 +308,10 @@ def make_step(
         if model.ecs:
             # dummies have a truncated density by construction: no ECS there
             source = source + jnp.where(dummy, 0.0, ops.ecs_source(e, d_n, dt))
+        if model.density_relaxation > 0:
+            source = source + jnp.where(
+                fluid, ops.density_relaxation_source(e, model.density_relaxation, dt), 0.0
+            )
         a = ops.laplacian_weights(
             pr, model.laplacian, m=pn.m, rho=rho_s, rho0=rho0, kappa=params.kappa, h=h
         )
@@ -309,7 +324,7 @@ def make_step(
             contact = contact + jax.ops.segment_sum(
                 jnp.where(dummy, contact, 0.0), wall_of_j, contact.shape[0]
             )
-            unknown = unknown & (fluid | (contact > 0))
+            unknown = unknown & (solved | (contact > 0))
         else:
             a = jnp.where(ops.gather(ppe_j, pr.j), a, 0.0)
         system = ppe.System(a=a, j=pr.j, unknown=unknown, group=wall_of_j, dummy=dummy, lump=lump)
@@ -318,7 +333,7 @@ def make_step(
             if has_dummies
             else jnp.zeros_like(pn.p)
         )
-        if has_body:  # a body dummy follows its wall particle's acceleration: b − a_w
+        if has_body and not passive:  # a body dummy follows its wall particle's acceleration
             a_pts = jnp.zeros_like(pn.r).at[body_idx].set(rigid.point_acceleration(state.body))
             b_rel = g - a_pts[wall_of_j]
             off_b = rho0 * jnp.sum((r_star - r_star[wall_of_j]) * b_rel, axis=1)
@@ -334,7 +349,7 @@ def make_step(
 
         # 5: corrector, gradient at r* (walls/dummies carry ρ0: their summation density is
         # truncated at the outer layer and would inflate p_j/ρ_j²)
-        rho_g = jnp.where(fluid, rho_s, rho0)
+        rho_g = jnp.where(solved, rho_s, rho0)
         vol = pn.m / rho_g
         mmat = ops.correction_matrix(pr, vol)
         lmat, det = renormalise(mmat)
@@ -342,13 +357,18 @@ def make_step(
         if has_walls:
             p_grad = ppe.dry_wall_pressure(p_new, r_star, pr.w, pr.j, fluid, dry, g, rho0)
         grad_p = pressure_gradient(pr, p_grad, rho_g, pn.m, lmat)
-        u_new = jnp.where(fluid[:, None], u_star - dt * grad_p, u_star)
-        r_new = jnp.where(fluid[:, None], pn.r + dt * u_new, pn.r)
+        u_new = jnp.where(solved[:, None], u_star - dt * grad_p, u_star)
+        r_new = jnp.where(solved[:, None], pn.r + dt * u_new, pn.r)
         if has_body:  # --- rigid body: Newton's law with the fluid's pressure force (SPEC §9.3)
-            force, torque = rigid.pressure_force(
-                pr, p_grad, rho_g, pn.m, lmat, body=body_j, fluid=fluid, r=r_star,
-                centre=body_pred.centre,
-            )
+            if passive:
+                force, torque = rigid.passive_force(
+                    grad_p, pn.m, body=body_j, r=r_star, centre=body_pred.centre
+                )
+            else:
+                force, torque = rigid.pressure_force(
+                    pr, p_grad, rho_g, pn.m, lmat, body=body_j, fluid=fluid, r=r_star,
+                    centre=body_pred.centre,
+                )
             body_new = rigid.advance(state.body, body, force, torque, g, dt)
             rb, ub = rigid.kinematics(body_new)
             r_new = r_new.at[body_idx].set(rb)

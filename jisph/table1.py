@@ -43,9 +43,13 @@ def run_case(
     dtype: str = "float64",
     seed: int = 0,
     progress: bool = False,
+    overrides: dict | None = None,
 ) -> dict:
-    """One cell: RMSE [Pa] at the wall particle and the interpolated probe, plus diagnostics."""
+    """One cell: RMSE [Pa] at the wall particle and the interpolated probe, plus diagnostics.
+    overrides: model fields changed from the preset (e.g. the quiet-water additions)."""
     model = PRESETS[model_name]
+    if overrides:
+        model = model.replace(**overrides)
     scene = oscillating_gravity.build(model=model, case=case, dx=dx, width=width, seed=seed)
     sim = Simulation(scene, model, dtype=dtype)
     row = {
@@ -96,15 +100,18 @@ def reproduce(
     cases=tuple(oscillating_gravity.CASES),
     dtype: str = "float64",
     progress: bool = False,
+    overrides: dict | None = None,
 ) -> list[dict]:
-    """Run every (model, case); write table1.csv, table1.md and p(t) figures into ``out``."""
+    """Run every (model, case); write table1.csv, table1.md and p(t) figures into ``out``.
+    overrides: model fields changed in every preset (recorded in table1.md)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
     t0 = time.perf_counter()
     for case in cases:
         for m in models:
-            row = run_case(m, case, dx=dx, t_end=t_end, width=width, dtype=dtype, progress=progress)
+            row = run_case(m, case, dx=dx, t_end=t_end, width=width, dtype=dtype,
+                           progress=progress, overrides=overrides)
             print(
                 f"{m} {case}: wall {row['rmse_wall']:.2f} Pa, probe {row['rmse_probe']:.2f} Pa "
                 f"({row['status']}, {row['wall_s']:.0f} s)",
@@ -136,16 +143,19 @@ def reproduce(
         w.writeheader()
         for r in rows:
             w.writerow({k: r.get(k, "") for k in keys})
-    _markdown(out / "table1.md", rows, models, cases, dx=dx, t_end=t_end, dtype=dtype, total=total)
+    _markdown(out / "table1.md", rows, models, cases, dx=dx, t_end=t_end, dtype=dtype, total=total,
+              overrides=overrides)
     _figures(out, rows)
     print(f"table1: {len(rows)} runs in {total:.0f} s (dx = {dx} m, t_end = {t_end} s, {dtype})")
     return rows
 
 
-def _markdown(path, rows, models, cases, *, dx, t_end, dtype, total):
+def _markdown(path, rows, models, cases, *, dx, t_end, dtype, total, overrides=None):
     by = {(r["model"], r["case"]): r for r in rows}
+    extra = (", models with " + ", ".join(f"{k} = {v}" for k, v in overrides.items())
+             if overrides else "")
     lines = [
-        f"RMSE against p = ρ0 g_d(t) H [N/m²], dx = {dx} m, t ≤ {t_end} s, {dtype}; "
+        f"RMSE against p = ρ0 g_d(t) H [N/m²], dx = {dx} m, t ≤ {t_end} s, {dtype}{extra}; "
         f"each cell: wall particle / interpolated probe (paper)",
         "",
         "| | " + " | ".join(models) + " |",

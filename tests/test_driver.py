@@ -153,6 +153,16 @@ def test_cli_run_writes_outputs(tmp_path, capsys):
         assert "config" in f.attrs and f.attrs["status"] == "complete"
 
 
+def test_cli_set_overrides_the_model_and_is_recorded(tmp_path, capsys):
+    rc = main(["run", "hydrostatic", "--dx", "0.02", "--width", "0.2", "--t-end", "0.004",
+               "--set", "nu_num=2e-3", "--set", "density_relaxation=0.01", "--out",
+               str(tmp_path), "--quiet"])
+    assert rc == 0
+    assert "nu_num 0.002, density_relaxation 0.01" in capsys.readouterr().out
+    config = jisph.io.load(tmp_path / "run.h5")["config"]
+    assert config["model"]["nu_num"] == 2e-3 and config["model"]["density_relaxation"] == 0.01
+
+
 @pytest.mark.parametrize(
     "args, words",
     [
@@ -160,6 +170,9 @@ def test_cli_run_writes_outputs(tmp_path, capsys):
         (["run", "hydrostatic", "--model", "MODEL9"], "MODEL9"),
         (["run", "hydrostatic", "--dx", "-1"], "dx"),
         (["run", "hydrostatic", "--dx", "0.02", "--t-end", "0"], "t_end"),
+        (["run", "hydrostatic", "--set", "viscosity=1"], "FIELD=VALUE"),
+        (["run", "hydrostatic", "--set", "nu_num=-1"], "nu_num"),
+        (["run", "hydrostatic", "--set", "ds=maybe"], "true or false"),
     ],
 )
 def test_cli_errors(args, words, capsys, tmp_path):
@@ -205,3 +218,37 @@ def test_support_packing_overflow_is_recovered(monkeypatch):
     np.testing.assert_allclose(
         np.asarray(res.state.particles.r), np.asarray(ample.state.particles.r), rtol=0, atol=1e-12
     )
+
+
+def test_wall_crossing_detection_unit():
+    from jisph.driver import wall_crossing
+
+    tank = {"x0": 0.0, "y0": 0.0, "width": 1.0, "height": 0.5, "closed": False}
+    kind = np.array([0, 0, 1])  # two fluid, one wall
+    inside = np.array([[0.5, 0.2], [0.9, 0.45], [-0.1, -0.1]])  # the wall particle may be out
+    assert wall_crossing(inside, kind, tank) is None
+    assert wall_crossing(inside, kind, None) is None
+    for pos, side in [((-0.01, 0.2), "left"), ((1.02, 0.3), "right"), ((0.5, -0.003), "bottom")]:
+        r = inside.copy()
+        r[1] = pos
+        msg = wall_crossing(r, kind, tank)
+        assert msg is not None and f"the {side} wall" in msg and "particle 1" in msg
+    r = inside.copy()
+    r[1] = (-0.2, 0.6)  # over the top of an open tank's wall: not (yet) a crossing
+    assert wall_crossing(r, kind, tank) is None
+    assert "left" in wall_crossing(r, kind, {**tank, "closed": True})
+    r[1] = (0.5, 0.6)
+    assert "lid" in wall_crossing(r, kind, {**tank, "closed": True})
+    assert "(0.5, 0.6)" in wall_crossing(r, kind, {**tank, "closed": True})
+
+
+def test_wall_crossing_stops_the_run_with_step_and_time():
+    sim = jisph.Simulation(small(), jisph.MODEL1)
+    st = sim.initial_state()
+    fl = np.flatnonzero(np.asarray(st.particles.kind) == 0)
+    r = np.asarray(st.particles.r).copy()
+    i = int(fl[0])
+    r[i] = (-0.01, 0.05)  # between the wall line x = 0 and the first dummy layer
+    st = st._replace(particles=st.particles._replace(r=jnp.asarray(r)))
+    with pytest.raises(jisph.WallCrossingError, match=r"left wall at step 2, t = "):
+        sim.run(0.01, state=st, progress=False, chunk_steps=2)

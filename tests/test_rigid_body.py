@@ -133,6 +133,57 @@ def test_equilibrium_stays_put(at_rest):
     assert np.max(np.abs(res.probes["heave"])) < 1.0e-3
 
 
+def test_equilibrium_within_1mm_over_2s_in_quiet_water():
+    """The SPEC §9.3 criterion itself: drift < 1 mm over 2 s, at dx = a/4.
+
+    With the paper's scheme the fluid's own still-water instability moves the body 6.9 mm by
+    2 s (README), which says nothing about the coupling. With the fluid kept quiet (numerical
+    viscosity nu_num = 0.015 m²/s at this dx, dx^1.5 scaling from 2–3e-3 at 5 mm, and density
+    relaxation 0.01; tests/test_still_water.py) the body stays put: measured max |y| = 0.46 mm.
+    The same viscosity over-damps the heave decay (README), so it is not used for the decay.
+    """
+    quiet = jisph.MODEL1.replace(nu_num=0.015, density_relaxation=0.01)
+    scene, res = _run(COARSE, 0.0, (False, True, False), 2.0, model=quiet)
+    assert res.time[-1] == pytest.approx(2.0)
+    assert np.max(np.abs(res.probes["heave"])) < 1.0e-3
+
+
+def test_passive_force_sums_the_corrector_forces():
+    grad_p = jnp.array([[1.0, 2.0], [0.5, -1.0], [9.0, 9.0]])  # ⟨∇p/ρ⟩ [m/s²]
+    m = jnp.array([2.0, 4.0, 1.0])
+    body = jnp.array([True, True, False])
+    r = jnp.array([[1.0, 0.0], [0.0, 1.0], [5.0, 5.0]])
+    f, tq = rigid.passive_force(grad_p, m, body=body, r=r, centre=jnp.zeros(2))
+    np.testing.assert_allclose(f, [-4.0, 0.0])  # −(2·(1, 2) + 4·(0.5, −1))
+    # r × F: (1, 0) × (−2, −4) = −4 and (0, 1) × (−2, 4) = 2
+    assert float(tq) == pytest.approx(-2.0)
+    with pytest.raises(ValueError, match="coupling"):
+        rigid.BodySpec(mass=1.0, inertia=1.0, centre=(0.0, 0.0), coupling="glued")
+
+
+def test_coupling_choice_force_over_passive(at_rest):
+    """SPEC §9.3 leaves the coupling open: picked by this test. Both hold the weight statically
+    (held at equilibrium, dx = a/8, 10 ms: force 86.75 / passive 88.32 N/m against 87.22; for
+    ±Δ both restore 38.0–38.1 N/m against 37.97). Released at rest (dx = a/4, 0.3 s) the
+    passive body, solved as fluid of density ρ0 although it is 500, kicks the fluid (0.13 m/s)
+    and moves 3.2 mm; the force-coupled body stays within 0.7 mm (at_rest)."""
+    passive = _run_passive(COARSE, 0.0, (False, True, False), 0.3)[1]
+    y_passive = np.max(np.abs(passive.probes["heave"]))
+    y_force = np.max(np.abs(at_rest[1].probes["heave"]))
+    assert y_force < 1.0e-3 < y_passive
+    w = floating_cylinder.build(model=jisph.MODEL1, dx=FINE, coupling="passive", **TANK)
+    assert w.body.coupling == "passive" and w.body.added_mass == 0.0
+    n_force = build_scene("floating-cylinder", jisph.MODEL1, dx=FINE, **TANK).count(Kind.BODY)
+    assert w.count(Kind.BODY) > n_force  # the passive disc is filled (a/8: 196 against 148)
+
+
+def _run_passive(dx, y0, dof, t_end):
+    scene = floating_cylinder.build(model=jisph.MODEL1, dx=dx, y0=y0, dof=dof,
+                                    coupling="passive", **TANK)
+    return scene, jisph.Simulation(scene, jisph.MODEL1).run(t_end, progress=False,
+                                                             chunk_steps=100)
+
+
 def test_first_trough_time(released):
     """Released Δ above equilibrium: first trough at the reference 0.328 s within 10 %.
 

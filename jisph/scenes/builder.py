@@ -218,6 +218,7 @@ class SceneBuilder:
             "centre": list(spec.centre),
             "dof": list(spec.dof),
             "added_mass": spec.added_mass,
+            "coupling": spec.coupling,
             "n": len(r),
         }
         return self

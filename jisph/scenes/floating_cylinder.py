@@ -69,6 +69,7 @@ def build(
     dof: tuple[bool, bool, bool] = (False, True, False),
     added_mass: float | None = None,
     dt_max: float | None = None,
+    coupling: str = "force",
 ) -> Scene:
     """Tank ``width`` × ``depth`` [m] with the cylinder centred, released y0 [m] above the
     equilibrium (0 for a body at rest at equilibrium); width and depth are rounded to whole
@@ -77,6 +78,8 @@ def build(
     is still recorded). added_mass [kg/m]: the coupling's stabilising filter weight (jisph.rigid),
     default ρ0πa²/2, the half-immersed cylinder's high-frequency heave added mass.
     dt_max defaults to 0.05·dx/sqrt(g·depth), as in the hydrostatic tank.
+    coupling: ``"force"`` (a moving wall, default) or ``"passive"`` (the body solved as fluid,
+    then rigidified; its disc is filled and the added-mass filter defaults to 0), jisph.rigid.
     """
     dx = radius / 10 if dx is None else dx
     if not dx > 0:
@@ -120,10 +123,14 @@ def build(
         inertia=0.5 * mass * radius**2,
         centre=centre,
         dof=tuple(bool(d) for d in dof),
-        added_mass=0.5 * rho0 * math.pi * radius**2 if added_mass is None else added_mass,
+        added_mass=(0.0 if coupling == "passive" else 0.5 * rho0 * math.pi * radius**2)
+        if added_mass is None else added_mass,
+        coupling=coupling,
     )
+    # a passive body is solved as fluid: filled, or its hollow would be a free surface inside
+    layers = math.ceil(radius / dx) + 1 if coupling == "passive" else b.layers
     r_body, outer = lattice_disc(
-        centre, radius, dx, b.layers, x0=dx, y0=dx, top=centre[1] + radius + dx
+        centre, radius, dx, layers, x0=dx, y0=dx, top=centre[1] + radius + dx
     )
     b.add_body(r_body, outer=outer, spec=spec)
     b.set_gravity(constant_gravity(g))

@@ -1,0 +1,95 @@
+"""Quiet still water over 2 s (issue 2 item 8, README *Quiet still water*), coarse.
+
+The paper's scheme (MODEL1 as is) is linearly unstable in still water: its speeds pass the bound of
+1 % of sqrt(gH) within ~0.3 s (experiments/stability_modes.py). Two additions, both off in the
+presets, keep it quiet: a numerical viscosity ``nu_num`` that damps the growing lattice modes, and
+a density relaxation ``density_relaxation`` that stops the slow density drift (ECS ∝ Dρ/Dt
+vanishes at rest, so nothing else pulls ρ back to ρ0, and the rows under the surface thin
+until they flicker onto the free surface).
+
+Tank 0.3 m × 0.1 m at dx = H/10 = 1 cm (479 particles), 2 s (3 962 steps). nu_num = 5e-3 m²/s
+here (2e-3 suffices at the README's dx = 5 mm: the value needed grows as dx^1.5). Measured with
+these settings (float64): max speed 0.27 % of sqrt(gH), probes within 0.7 % of ρ0 g (H − y) after
+the first millisecond. The first PPE solve from rest reads 4–7 % low; two steps later the
+pressure has settled, so the pressure bound is checked from t = 1 ms on.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+import jisph
+from jisph.scenes import hydrostatic
+from jisph.state import Kind
+
+RHO_G_H = 1000.0 * 9.81 * 0.1
+SQRT_GH = math.sqrt(9.81 * 0.1)
+QUIET = {"nu_num": 5e-3, "density_relaxation": 0.01}
+
+
+def _run(model, dtype, t_end):
+    scene = hydrostatic.build(model=model, dx=0.01, width=0.3)
+    return scene, jisph.Simulation(scene, model, dtype=dtype).run(
+        t_end, progress=False, chunk_steps=200
+    )
+
+
+@pytest.fixture(scope="module", params=[("float64", 2.0), ("float32", 1.0)],
+                ids=["float64-2s", "float32-1s"])
+def quiet(request):
+    dtype, t_end = request.param
+    return _run(jisph.MODEL1.replace(**QUIET), dtype, t_end)
+
+
+def test_quiet_still_water_stays_at_rest(quiet):
+    scene, res = quiet
+    assert res.info["max_speed"].max() < 0.01 * SQRT_GH
+    r = np.asarray(res.state.particles.r)
+    fluid = scene.kind == Kind.FLUID
+    assert np.all((r[fluid, 0] > 0) & (r[fluid, 0] < 0.3) & (r[fluid, 1] > 0))
+
+
+def test_quiet_still_water_pressure_within_two_percent(quiet):
+    scene, res = quiet
+    settled = res.time > 1e-3
+    for name in ("bottom", "bottom_interp", "mid"):
+        err = res.probes[name][settled] - scene.theory[name](res.time[settled])
+        assert np.max(np.abs(err)) < 0.02 * RHO_G_H, name
+
+
+def test_quiet_still_water_has_a_steady_free_surface(quiet):
+    # no particle flickers on and off the free surface (the drift's symptom without relaxation)
+    _, res = quiet
+    ns = res.info["n_surface"][res.time > 1e-3]
+    assert ns.min() == ns.max()
+
+
+@pytest.mark.xfail(strict=True, reason="the paper's scheme is unstable in still water "
+                   "(README, Stability analysis): speeds pass 1 % of sqrt(gH) within ~0.3 s")
+def test_paper_scheme_meets_the_speed_bound_over_one_second():
+    _, res = _run(jisph.MODEL1, "float64", 1.0)
+    assert res.info["max_speed"].max() < 0.01 * SQRT_GH
+
+
+def test_density_relaxation_source_sign_and_size():
+    import jax.numpy as jnp
+
+    from jisph import operators as ops
+
+    e = jnp.array([0.01, -0.02, 0.0])
+    dt = 1e-3
+    s = ops.density_relaxation_source(e, 0.05, dt)
+    # the HS source of the compression rate γ ρ0 e/Δt: compressed (e > 0) acts as compression
+    np.testing.assert_allclose(s, ops.hs_source(0.05 * 1000.0 * e / dt, 1000.0, dt), rtol=1e-12)
+    assert s[0] < 0 < s[1] and s[2] == 0.0
+
+
+def test_quiet_options_validated_and_described():
+    with pytest.raises(ValueError, match="nu_num"):
+        jisph.Model(nu_num=-1e-3)
+    with pytest.raises(ValueError, match="density_relaxation"):
+        jisph.Model(density_relaxation=2.0)
+    m = jisph.MODEL1.replace(**QUIET)
+    assert "nu_num 0.005" in m.describe() and "density_relaxation 0.01" in m.describe()
+    assert jisph.MODEL1.describe() == "CISPH-HS-HL-ECS"
