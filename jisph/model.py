@@ -70,6 +70,12 @@ class Model:
         0 (default, the paper's method) adds none. It damps the still-water instability
         (README, *Quiet still water*): ≈ 2e-3 at dx = 5 mm; the growth rate scales as
         sqrt(g/dx) and the damping as ν/dx², so the value needed scales as dx^1.5.
+    density_relaxation: γ of the PPE source −γ e/Δt² that relaxes density errors at rest,
+        where ECS vanishes, in [0, 1]; 0 (default) adds none.
+    surface_mirror: complete the supports cut by the free surface with mirror particles that
+        carry p = −p_i (README, *Mirror-consistent surface*): the PPE row of a particle next to
+        the surface gets 2·a_missing on its diagonal, and its gradient uses the full-lattice
+        L with volumes m/ρ0. Off by default (not the paper's method); ``hl`` Laplacian only.
     """
 
     name: str = "custom"
@@ -91,6 +97,7 @@ class Model:
     shifting: float = 0.0
     nu_num: float = 0.0
     density_relaxation: float = 0.0
+    surface_mirror: bool = False
 
     def __post_init__(self):
         _check_choice("gradient", self.gradient, GRADIENTS)
@@ -110,6 +117,10 @@ class Model:
         _check_range("shifting", self.shifting, 0.0, 100.0)
         _check_range("nu_num", self.nu_num, 0.0, 0.1)
         _check_range("density_relaxation", self.density_relaxation, 0.0, 1.0)
+        if self.surface_mirror and self.laplacian != "hl":
+            raise ValueError(
+                f"surface_mirror = True needs laplacian = 'hl' (got {self.laplacian!r})"
+            )
         if self.ds and self.courant > 1.0 - self.alpha_ds:
             # SPEC §4: ordinary motion must not trigger DS.
             raise ValueError(
@@ -140,7 +151,7 @@ class Model:
             for name, value in (("shifting", self.shifting), ("nu_num", self.nu_num),
                                 ("density_relaxation", self.density_relaxation))
             if value > 0
-        ]
+        ] + (["surface mirror"] if self.surface_mirror else [])
         return scheme + (f" + {', '.join(extras)}" if extras else "")
 
     def to_dict(self) -> dict:

@@ -55,6 +55,7 @@ class System(NamedTuple):
     group: Array
     dummy: Array
     lump: bool
+    mirror: Array | None = None  # (N,) extra diagonal: mirror particles beyond the surface
 
 
 def _expand(sys: System, x: Array) -> Array:
@@ -80,6 +81,8 @@ def make_operator(sys: System):
 
     def matvec(x: Array) -> Array:
         z = _restrict(sys, full_laplacian(sys.a, sys.j, _expand(sys, x)))
+        if sys.mirror is not None:
+            z = z + sys.mirror * x
         return jnp.where(sys.unknown, z, x)
 
     if sys.lump:
@@ -87,6 +90,8 @@ def make_operator(sys: System):
     else:
         cross = sys.a
     diag = _restrict(sys, jnp.sum(cross, axis=1))
+    if sys.mirror is not None:
+        diag = diag + sys.mirror
     return matvec, jnp.where(sys.unknown, diag, 1.0)
 
 

@@ -21,6 +21,8 @@ from jax_md.partition import PEC
 
 from jisph import operators as ops
 from jisph import ppe, rigid
+from jisph.kernel import d2w as kernel_d2w
+from jisph.kernel import f as kernel_f
 from jisph.model import Model, ModelParams
 from jisph.neighbours import NeighbourSearch
 from jisph.state import Kind, Particles, SimState, StepInfo
@@ -147,6 +149,16 @@ def make_step(
     tol = physics.cg_tol if physics.cg_tol is not None else _default_tol(dtype)
     gravity = physics.gravity
     nu = physics.nu + model.nu_num  # the model's numerical viscosity adds to the fluid's
+    if model.surface_mirror:
+        # full-support lattice sums at h/dx: Σ (W'' − W'/r) and the moment Σ −F x² (per dx²·V)
+        n_l = int(math.ceil(2 * model.h_over_dx)) + 1
+        gi = np.arange(-n_l, n_l + 1)
+        gx, gy = np.meshgrid(gi * dx, gi * dx)
+        rr = np.sqrt(gx**2 + gy**2)
+        ok = (rr > 0) & (rr < 2 * h)
+        rs = np.where(ok, rr, h)
+        lat_hl = float(np.sum(np.where(ok, np.asarray(kernel_d2w(rs, h) - kernel_f(rs, h)), 0.0)))
+        lat_m = float(np.sum(np.where(ok, -np.asarray(kernel_f(rs, h)) * gx**2, 0.0)))
     fluid_np = kind == Kind.FLUID
     kind_j = jnp.asarray(kind, dtype=jnp.int32)
     fluid = jnp.asarray(fluid_np)
@@ -327,7 +339,16 @@ def make_step(
             unknown = unknown & (solved | (contact > 0))
         else:
             a = jnp.where(ops.gather(ppe_j, pr.j), a, 0.0)
-        system = ppe.System(a=a, j=pr.j, unknown=unknown, group=wall_of_j, dummy=dummy, lump=lump)
+        mirror = None
+        if model.surface_mirror:
+            # rows whose support reaches past the free surface: mirror particles beyond it carry
+            # p = −p_i (the linear continuation through p = 0), adding 2·a_missing to the diagonal
+            near = solved & ~surface & jnp.any(ops.gather(surface, pr.j) & pr.valid, axis=1)
+            a_full = params.kappa * (pn.m / rho0) * lat_hl / rho0
+            a_miss = jnp.maximum(a_full - jnp.sum(jnp.where(pr.valid, a, 0.0), axis=1), 0.0)
+            mirror = jnp.where(near, 2.0 * a_miss, 0.0)
+        system = ppe.System(a=a, j=pr.j, unknown=unknown, group=wall_of_j, dummy=dummy, lump=lump,
+                            mirror=mirror)
         offset = (
             ppe.dummy_offset(r_star, dummy, wall_of_j, g, rho0)
             if has_dummies
@@ -350,9 +371,15 @@ def make_step(
         # 5: corrector, gradient at r* (walls/dummies carry ρ0: their summation density is
         # truncated at the outer layer and would inflate p_j/ρ_j²)
         rho_g = jnp.where(solved, rho_s, rho0)
+        if model.surface_mirror:
+            rho_g = jnp.full_like(rho_s, rho0)
         vol = pn.m / rho_g
         mmat = ops.correction_matrix(pr, vol)
         lmat, det = renormalise(mmat)
+        if model.surface_mirror:  # the mirror completes the support: the full-lattice L
+            c_full = (pn.m / rho0) * lat_m
+            l_full = jnp.eye(2, dtype=lmat.dtype)[None] / c_full[:, None, None]
+            lmat = jnp.where(near[:, None, None], l_full, lmat)
         p_grad = p_new
         if has_walls:
             p_grad = ppe.dry_wall_pressure(p_new, r_star, pr.w, pr.j, fluid, dry, g, rho0)

@@ -26,6 +26,7 @@ from jisph.state import Kind
 RHO_G_H = 1000.0 * 9.81 * 0.1
 SQRT_GH = math.sqrt(9.81 * 0.1)
 QUIET = {"nu_num": 5e-3, "density_relaxation": 0.01}
+MIRROR = {"surface_mirror": True, "h_over_dx": 1.45}
 
 
 def _run(model, dtype, t_end):
@@ -35,11 +36,14 @@ def _run(model, dtype, t_end):
     )
 
 
-@pytest.fixture(scope="module", params=[("float64", 2.0), ("float32", 1.0)],
-                ids=["float64-2s", "float32-1s"])
+@pytest.fixture(scope="module", params=[(QUIET, "float64", 2.0), (QUIET, "float32", 1.0),
+                                        (MIRROR, "float64", 2.0)],
+                ids=["quiet-float64-2s", "quiet-float32-1s", "mirror-float64-2s"])
 def quiet(request):
-    dtype, t_end = request.param
-    return _run(jisph.MODEL1.replace(**QUIET), dtype, t_end)
+    """MODEL1 with the quiet additions, or with the mirror-consistent surface at h = 1.45 dx
+    (no viscosity, no relaxation; measured: max speed 0.47 %, probes within 0.93 %)."""
+    extra, dtype, t_end = request.param
+    return _run(jisph.MODEL1.replace(**extra), dtype, t_end)
 
 
 def test_quiet_still_water_stays_at_rest(quiet):
@@ -83,6 +87,18 @@ def test_density_relaxation_source_sign_and_size():
     # the HS source of the compression rate γ ρ0 e/Δt: compressed (e > 0) acts as compression
     np.testing.assert_allclose(s, ops.hs_source(0.05 * 1000.0 * e / dt, 1000.0, dt), rtol=1e-12)
     assert s[0] < 0 < s[1] and s[2] == 0.0
+
+
+def test_surface_mirror_makes_the_resting_lattice_an_equilibrium():
+    # a few steps from rest: the mirror-consistent surface settles on ρ0 g H (980.5 against 981
+    # at dx = 1 cm) where the cut supports leave the paper's scheme at 987 (+0.6 %)
+    model = jisph.MODEL1.replace(surface_mirror=True)
+    scene, res = _run(model, "float64", 6e-3)
+    assert abs(res.probes["bottom"][-1] - RHO_G_H) < 0.002 * RHO_G_H
+    _, base = _run(jisph.MODEL1, "float64", 6e-3)
+    assert base.probes["bottom"][-1] - RHO_G_H > 0.004 * RHO_G_H
+    with pytest.raises(ValueError, match="surface_mirror"):
+        jisph.Model(surface_mirror=True, laplacian="shao_lo")
 
 
 def test_quiet_options_validated_and_described():
