@@ -43,6 +43,8 @@ def main() -> None:
     p.add_argument("--models", default="MODEL1,MODEL2,MODEL3,MODEL4")
     p.add_argument("--equilibrium", action="store_true", help="y0 = 0 drift run (default 2 s)")
     p.add_argument("--dtype", default="float64", choices=["float32", "float64"])
+    p.add_argument("--coupling", default="force", choices=["force", "passive"],
+                   help="rigid-body coupling (jisph.rigid), default force")
     p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="override a field of every model (repeatable), e.g. --set nu_num=4e-3")
     p.add_argument("--out", default="experiments/out/floating")
@@ -62,7 +64,7 @@ def main() -> None:
     for name in [m.strip() for m in a.models.split(",") if m.strip()]:
         model = jisph.get_model(name, **jisph.model.parse_overrides(a.set))
         scene = fc.build(model=model, dx=dx, width=width, depth=depth,
-                         y0=0.0 if a.equilibrium else fc.Y0)
+                         y0=0.0 if a.equilibrium else fc.Y0, coupling=a.coupling)
         sim = jisph.Simulation(scene, model, dtype=a.dtype)
         t0 = time.perf_counter()
         try:
