@@ -300,6 +300,8 @@ def add_parser(sub) -> None:
     c.add_argument("--depth", type=float, default=None, help="water depth [m]")
     c.add_argument("--jitter", type=float, default=None, help="irregular-layout jitter ε")
     c.add_argument("--seed", type=int, default=None, help="layout seed")
+    c.add_argument("--layout", default=None, choices=["relaxed", "jittered"],
+                   help="irregular layout: packed after the jitter (relaxed) or not")
     c.add_argument("--dt", type=float, default=None, help="fixed time step [s]")
     c.add_argument("--probe", default=None, help="probe name (default: the scene's first)")
     c.add_argument("--steps", type=int, default=50, help="horizon in steps (default 50)")
@@ -332,7 +334,7 @@ def cli_main(args) -> int:
     model = get_model(args.model)
     if not model.ds:
         raise ValueError(f"model {model.name} has no DS: alpha_ds does nothing to calibrate")
-    opts = ("case", "dx", "width", "depth", "jitter", "seed", "dt")
+    opts = ("case", "dx", "width", "depth", "jitter", "seed", "layout", "dt")
     scene = build_scene(args.scene, model, **{k: getattr(args, k) for k in opts})
     off = tuple(float(v) for v in str(args.offset).split(","))
     if len(off) != 2:

@@ -74,6 +74,9 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--dtype", default="float64", choices=["float32", "float64"])
     rp.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                     help="override a field of every model (repeatable), as for run")
+    rp.add_argument("--layout", default="relaxed", choices=["relaxed", "jittered"],
+                    help="irregular layout of CASE2/CASE4 (default relaxed, see docs/method.md)")
+    rp.add_argument("--width", type=float, default=1.0, help="tank width [m] (default 1.0)")
     rp.add_argument("--out", default="out/table1", help="output directory")
     bp = sub.add_parser("bench", help="speed against accuracy: models × resolutions × dtypes")
     bp.add_argument("--resolutions", default="10,20,40",
@@ -151,7 +154,7 @@ def _run(args) -> int:
     print(f"{res.steps} steps in {res.wall_seconds:.1f} s ({res.steps_per_second:.1f} steps/s, "
           f"{scene.n} particles), mean CG iterations {res.info['cg_iters'].mean():.1f}")
     units = {"body_y": "m", "body_x": "m", "body_theta": "rad", "body_vy": "m/s",
-             "body_fx": "N/m", "body_fy": "N/m"}
+             "body_fx": "N/m", "body_fy": "N/m", "max_x": "m", "max_y": "m"}
     quantity = {p.name: p.quantity for p in scene.probes}
     for name, values in res.probes.items():
         unit = units.get(quantity.get(name, "pressure"), "Pa")
@@ -177,9 +180,11 @@ def main(argv: list[str] | None = None) -> int:
             from jisph.model import parse_overrides
             from jisph.table1 import reproduce
 
-            reproduce(Path(args.out), dx=args.dx, t_end=args.t_end,
+            reproduce(Path(args.out), dx=args.dx, t_end=args.t_end, width=args.width,
                       models=args.models.split(","), cases=args.cases.split(","),
-                      dtype=args.dtype, overrides=parse_overrides(args.set) or None)
+                      dtype=args.dtype, overrides=parse_overrides(args.set) or None,
+                      layout=args.layout,
+                      command="jisph " + " ".join(argv if argv is not None else sys.argv[1:]))
             return 0
         if args.command == "bench":
             import jax

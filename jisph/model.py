@@ -18,6 +18,8 @@ LAPLACIANS = ("hl", "hl_kernel", "shao_lo")
 DS_DIRECTIONS = ("pre_corrector", "velocity")
 GC_SAFEGUARDS = ("identity", "blend")
 WALL_ROWS = ("lumped", "plain")
+GC_DENSITIES = ("rho0", "summation", "oger")
+WALL_CONTACTS = ("continued", "solved")
 
 
 class ModelParams(NamedTuple):
@@ -47,21 +49,37 @@ class Model:
     """A scheme: CISPH-HS-HL-ECS plus optional GC gradient and DS stabiliser.
 
     gradient: ``"cisph"`` (symmetric corrected, SPEC §5.4) or ``"gc"`` (Oger, SPEC §7).
+    gc_density: the density in the GC gradient: ``"rho0"`` (default: the constant-density
+        difference form, exact for linear p on any layout), ``"summation"`` (eq. 1 read with
+        the summation density) or ``"oger"`` (Oger's (1/ρ_i) Σ V_j (p_j − p_i) L_i∇W), see
+        :mod:`jisph.transforms.gc`.
     ds: apply the Dynamic Stabilizer after the corrector (SPEC §8).
     alpha_ds: DS radius d_ij = alpha_ds (d_i + d_j)/2, in (0, 1).
     ds_direction: reference direction ê_ij, ``"pre_corrector"`` (default) or ``"velocity"``.
     laplacian: PPE Laplacian variant (SPEC §5.3); kappa its factor for ``"hl"`` (None: the
         lattice-consistent value, kernel.consistent_kappa(h_over_dx) = 0.4727 at h = 1.3dx).
     beta: free surface where ρ* < beta·ρ0 (SPEC §6.1), in (0, 1).
-    surface_divr: also require ∇·r < surface_divr (in (0, 2]; None, the default: density test
-        alone; 1.5 stops second-layer flicker at tank walls but hurt MODEL1 in the square patch).
-    h_over_dx: smoothing length over spacing, in [1, 2].
-    det_min: L_i falls back to I where det M_i < det_min (SPEC §5.4), in [0, 1).
+    surface_divr: also require ∇·r < surface_divr (in (0, 2]; default 1.5; None: the density
+        test alone). ∇·r is 2 in a full support, ≈ 1.85 one row under a flat surface and
+        ≈ 1.24 on it, and it moves much less than ρ when particles are displaced: with the
+        density test alone, 12 % of the interior particles of a ±0.1 dx jittered layout and the
+        whole row under a slowly drifting surface are flagged (docs/method.md §6.1).
+    h_over_dx: smoothing length over spacing, in [1, 2]; default 1.4 (docs/method.md §3: at
+        1.3 a square lattice under pressure is unstable to a shear of alternate rows with the
+        CISPH gradient, at 1.5 the GC models lose accuracy).
+    det_min: L_i falls back to I where det M_i < det_min (SPEC §5.4), in [0, 2); 0.3 by
+        default. A value above every det M (≈ 0.97 in the bulk at h = 1.4 dx, a few % more
+        where the fluid is compressed), e.g. 1.5, switches the correction off: the plain
+        symmetric SPH gradient, which conserves momentum exactly.
     gc_safeguard: how GC treats near-singular M_i: ``"identity"`` (L = I) or ``"blend"``
         (L blended towards I as det M_i falls, see transforms.gc).
     ecs: include the error-compensating source (SPEC §5.2).
     wall_rows: ``"lumped"`` (dummies slaved to their wall particle inside the PPE, their rows
         added to the wall's; default) or ``"plain"`` (dummy columns dropped), see ppe.System.
+    wall_contact: a wall particle with a free-surface fluid particle in its support:
+        ``"continued"`` (default: not solved for, it takes the pressure continued from the
+        fluid, so a receding film is never held by tension; docs/method.md §6.2) or
+        ``"solved"`` (an unknown like the rest of the wall; quieter in still water).
     courant: C_u in Δt = C_u dx / max|u| (SPEC §4), in (0, 1].
     clamp_negative: clamp negative pressure to 0 after the solve (off by default).
     shifting: Fickian particle-shifting coefficient A (Lind et al. 2012) applied after the
@@ -86,8 +104,8 @@ class Model:
     laplacian: str = "hl"
     kappa: float | None = None
     beta: float = 0.97
-    surface_divr: float | None = None
-    h_over_dx: float = 1.3
+    surface_divr: float | None = 1.5
+    h_over_dx: float = 1.4
     det_min: float = 0.3
     gc_safeguard: str = "identity"
     ecs: bool = True
@@ -98,6 +116,8 @@ class Model:
     nu_num: float = 0.0
     density_relaxation: float = 0.0
     surface_mirror: bool = False
+    gc_density: str = "rho0"
+    wall_contact: str = "continued"
 
     def __post_init__(self):
         _check_choice("gradient", self.gradient, GRADIENTS)
@@ -105,6 +125,8 @@ class Model:
         _check_choice("ds_direction", self.ds_direction, DS_DIRECTIONS)
         _check_choice("gc_safeguard", self.gc_safeguard, GC_SAFEGUARDS)
         _check_choice("wall_rows", self.wall_rows, WALL_ROWS)
+        _check_choice("gc_density", self.gc_density, GC_DENSITIES)
+        _check_choice("wall_contact", self.wall_contact, WALL_CONTACTS)
         _check_range("alpha_ds", self.alpha_ds, 0.0, 1.0, lo_open=True, hi_open=True)
         if self.kappa is not None:
             _check_range("kappa", self.kappa, 0.0, 2.0, lo_open=True)
@@ -112,7 +134,7 @@ class Model:
         _check_range("h_over_dx", self.h_over_dx, 1.0, 2.0)
         if self.surface_divr is not None:
             _check_range("surface_divr", self.surface_divr, 0.0, 2.0, lo_open=True)
-        _check_range("det_min", self.det_min, 0.0, 1.0, hi_open=True)
+        _check_range("det_min", self.det_min, 0.0, 2.0, hi_open=True)
         _check_range("courant", self.courant, 0.0, 1.0, lo_open=True)
         _check_range("shifting", self.shifting, 0.0, 100.0)
         _check_range("nu_num", self.nu_num, 0.0, 0.1)

@@ -150,10 +150,15 @@ def corrected_grad_w(pr: Pairs, lmat: Array) -> Array:
     return jnp.einsum("nab,nkb->nka", lmat, grad_w(pr))
 
 
-def cisph_gradient(pr: Pairs, p: Array, rho: Array, m: Array, lmat: Array) -> Array:
-    """⟨∇p/ρ⟩_i = Σ_j m_j (p_i/ρ_i² + p_j/ρ_j²) L_i∇_iW_ij [m/s²] (SPEC §5.4)."""
+def cisph_pair_coefficients(pr: Pairs, p: Array, rho: Array, m: Array) -> Array:
+    """c_ij = m_j (p_i/ρ_i² + p_j/ρ_j²), so that ⟨∇p/ρ⟩_i = Σ_j c_ij L_i∇_iW_ij (N, K)."""
     q = p / rho**2
-    coef = gather(m, pr.j) * (q[:, None] + gather(q, pr.j))
+    return gather(m, pr.j) * (q[:, None] + gather(q, pr.j))
+
+
+def cisph_gradient(pr: Pairs, p: Array, rho: Array, m: Array, lmat: Array) -> Array:
+    """⟨∇p/ρ⟩_i = Σ_j m_j (p_i/ρ_i² + p_j/ρ_j²) L_i∇_iW_ij [m/s²] (docs/method.md §5.4)."""
+    coef = cisph_pair_coefficients(pr, p, rho, m)
     return jnp.sum(coef[..., None] * corrected_grad_w(pr, lmat), axis=1)
 
 

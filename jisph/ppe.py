@@ -166,19 +166,23 @@ def dummy_offset(r: Array, dummy: Array, group: Array, accel: Array, rho0: float
 
 
 def dry_wall_pressure(
-    p: Array, r: Array, w: Array, j: Array, fluid: Array, dry: Array, accel: Array, rho0: float
+    p: Array, r: Array, w: Array, j: Array, fluid: Array, dry: Array, grad_p: Array
 ) -> Array:
-    """Pressure of dry boundary particles (walls above the water and their dummies) continued
-    from the fluid: p_b = Σ_f (p_f + ρ0 (b − a_w)·(r_b − r_f)) W_bf / Σ_f W_bf (the wall
-    extrapolation of Adami et al. 2012), 0 where no fluid is in reach.
+    """Pressure of dry boundary particles (walls above the water, or at the contact line, and
+    their dummies) continued from the fluid along the fluid's own pressure gradient:
+    p_b = Σ_f (p_f + ∇p_f·(r_b − r_f)) W_bf / Σ_f W_bf, unchanged where no fluid is in reach.
 
-    As p = 0 samples, dry walls skew the corrected gradient of the surface particles beside
-    them (1.8 m/s² of spurious acceleration at the wall–surface corner of a hydrostatic tank at
-    dx = 1 cm); the continued field is what a linear fit there expects.
+    grad_p: (N, 2) pressure gradient [Pa/m] at the fluid particles (from the momentum balance
+    ∇p = ρ0(b − a): the hydrostatic continuation of Adami et al. 2012 when the fluid is at
+    rest, no change in free fall). As p = 0 samples, dry walls skew the corrected gradient of
+    the surface particles beside them (1.8 m/s² of spurious acceleration at the wall–surface
+    corner of a hydrostatic tank at dx = 1 cm); continued with the hydrostatic b instead of
+    the fluid's own gradient, the negative pressure above the water line pulled a column's
+    top, falling along the wall, into the wall (dam break, docs/method.md §6.2).
     """
     wf = jnp.where(gather(fluid, j), w, 0.0)
     dr = r[:, None, :] - gather(r, j)
-    ext = gather(p, j) + rho0 * (dr @ accel)
+    ext = gather(p, j) + jnp.sum(dr * gather(grad_p, j), axis=-1)
     den = jnp.sum(wf, axis=1)
     pb = jnp.sum(wf * ext, axis=1) / jnp.where(den > 0, den, 1.0)
     return jnp.where(dry & (den > 0), pb, p)

@@ -16,8 +16,9 @@ kernel support. After the PPE, the pressure force of the fluid on the body,
 
     F = −Σ_{b ∈ body} Σ_{j ∈ fluid} m_b m_j (p_b/ρ0² + p_j/ρ_j²) ∇_b W_bj ,
 
-(in practice the reaction to the fluid's corrected CISPH pair forces, see
-:func:`pressure_force`, so action equals reaction pair by pair) and its
+(in practice the reaction to the fluid's corrector pair forces, whichever gradient the model
+uses, see :func:`reaction_force`, so action equals reaction pair by pair; DS adds the reaction
+of its pushes, :func:`apply_impulse`) and its
 torque about the centre drive Newton's law for the constrained degrees of freedom (x, y,
 rotation), selected by a mask. Viscous forces are left out (ν = 1e-6 m²/s: Re ≫ 1).
 
@@ -36,8 +37,6 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
-
-from jisph import operators as ops
 
 DOFS = ("x", "y", "rotation")
 COUPLINGS = ("force", "passive")
@@ -146,13 +145,12 @@ def predict(body: RigidBody, dt: Array) -> RigidBody:
     )
 
 
-def pressure_force(
-    pr: ops.Pairs,
-    p: Array,
-    rho: Array,
+def reaction_force(
+    coef: Array,
+    gw: Array,
     m: Array,
-    lmat: Array,
     *,
+    j: Array,
     body: Array,
     fluid: Array,
     r: Array,
@@ -160,22 +158,43 @@ def pressure_force(
 ) -> tuple[Array, Array]:
     """Force [N/m] (2,) and torque [N m/m] of the fluid's pressure on the body (SPEC §9.3).
 
-    The reaction to the CISPH pair forces the fluid particles i feel from the body particles b,
-    F = Σ_{i ∈ fluid} Σ_{b ∈ body} m_i m_b (p_i/ρ_i² + p_b/ρ_b²) L_i ∇_iW_ib, applied at b: the
-    body takes exactly the momentum the corrector removes from the fluid. L_i (the fluid's
-    correction matrix, SPEC §5.4) matters: with L = I the lattice sum Σ V_j ∇W ⊗ r_ji is ≈ 0.93 I
-    at h = 1.3 dx and the buoyancy of a hydrostatic field comes out 7 % short.
-    pr: pairs at the positions r the PPE was solved at; p: pressure with the boundary
-    extrapolations in place; rho: the corrector's densities (ρ0 on boundaries); body, fluid:
-    (N,) masks.
+    The corrector gives fluid particle i the acceleration −Σ_j c_ij L_i∇_iW_ij, whichever
+    gradient the model uses (coef: the (N, K) pair coefficients c_ij; gw: L_i∇_iW_ij, (N, K, 2)).
+    The body takes the reaction of the terms whose j is one of its particles,
+    F = Σ_{i ∈ fluid} Σ_{j ∈ body} m_i c_ij L_i∇_iW_ij, applied at r_j: exactly the momentum
+    the corrector removes from the fluid through the body, pair by pair. L_i (the fluid's
+    correction matrix) matters: with L = I the lattice sum Σ V_j ∇W ⊗ r_ji is ≈ 0.93 I at
+    h = 1.3 dx and the buoyancy of a hydrostatic field comes out 7 % short.
+    j: (N, K) neighbour index; body, fluid: (N,) masks; r: the positions the PPE was solved at.
     """
-    q = p / rho**2
-    coef = m[:, None] * ops.gather(m, pr.j) * (q[:, None] + ops.gather(q, pr.j))
-    coef = jnp.where(fluid[:, None] & ops.gather(body, pr.j), coef, 0.0)
-    f_ib = coef[..., None] * ops.corrected_grad_w(pr, lmat)  # (N, K, 2), on the body particle
-    arm = ops.gather(r, pr.j) - centre
+    from jisph.operators import gather
+
+    w = jnp.where(fluid[:, None] & gather(body, j), m[:, None] * coef, 0.0)
+    f_ib = w[..., None] * gw  # (N, K, 2), acting on the body particle j
+    arm = gather(r, j) - centre
     torque = jnp.sum(arm[..., 0] * f_ib[..., 1] - arm[..., 1] * f_ib[..., 0])
     return jnp.sum(f_ib, axis=(0, 1)), torque
+
+
+def apply_impulse(
+    state: RigidBody, spec: BodySpec, impulse: Array, *, body: Array, r: Array, dt: Array
+) -> RigidBody:
+    """Give the body the momentum ``impulse`` [kg m/s per m] (N, 2) received by its particles
+    (the reaction of DS on the fluid, see transforms.ds), as DS moves the fluid: Δv = J/M,
+    Δx = Δt Δv, and likewise for the rotation about the current centre. The added-mass filter
+    does not apply, so fluid and body momentum together are conserved exactly."""
+    j_b = jnp.where(body[:, None], impulse, 0.0)
+    arm = r - state.centre
+    ang = jnp.sum(arm[:, 0] * j_b[:, 1] - arm[:, 1] * j_b[:, 0])
+    dof = jnp.asarray(spec.dof, impulse.dtype)
+    dv = jnp.sum(j_b, axis=0) / spec.mass * dof[:2]
+    dw = ang / spec.inertia * dof[2]
+    return state._replace(
+        velocity=state.velocity + dv,
+        omega=state.omega + dw,
+        centre=state.centre + dt * dv,
+        theta=state.theta + dt * dw,
+    )
 
 
 def passive_force(

@@ -26,7 +26,8 @@ from jisph.kernel import f as kernel_f
 from jisph.model import Model, ModelParams
 from jisph.neighbours import NeighbourSearch
 from jisph.state import Kind, Particles, SimState, StepInfo
-from jisph.transforms import dynamic_stabilizer, gc_gradient, gc_renormalisation
+from jisph.transforms import dynamic_stabilizer, gc_renormalisation
+from jisph.transforms.gc import gc_pair_coefficients, gc_summation_coefficients
 from jisph.transforms.shifting import particle_shift
 
 
@@ -67,14 +68,21 @@ class Physics:
 
 class Probe(NamedTuple):
     """A pressure probe: at a particle (``index``) or kernel-interpolated at ``point`` [m];
-    or, with ``quantity`` one of :data:`jisph.rigid.BODY_QUANTITIES`, a rigid-body quantity
-    minus ``offset`` (e.g. the heave from equilibrium)."""
+    with ``quantity`` one of :data:`jisph.rigid.BODY_QUANTITIES`, a rigid-body quantity
+    minus ``offset`` (e.g. the heave from equilibrium); with ``quantity`` one of
+    :data:`FLUID_QUANTITIES`, the largest x or y [m] of the fluid particles inside ``region``
+    (x_min, y_min, x_max, y_max) [m] (e.g. a dam-break front), minus ``offset``."""
 
     name: str
     index: int | None = None
     point: tuple[float, float] | None = None
     quantity: str = "pressure"
     offset: float = 0.0
+    region: tuple[float, float, float, float] | None = None
+
+
+#: fluid-extent probe quantities: the largest x / y of the fluid particles in a region [m]
+FLUID_QUANTITIES = ("max_x", "max_y")
 
 
 PACK_MIN_PARTICLES = 4000
@@ -168,14 +176,21 @@ def make_step(
     body_j = jnp.asarray(body_np)
     # what the predictor, the PPE rows and the corrector treat as fluid (a passive body too)
     solved = fluid | (body_j & passive)
-    body_probes = [p for p in probes if p.quantity != "pressure"]
+    fluid_probes = [p for p in probes if p.quantity in FLUID_QUANTITIES]
+    for p in fluid_probes:
+        if p.region is None or len(p.region) != 4:
+            raise ValueError(f"probe {p.name!r}: quantity {p.quantity!r} needs a region "
+                             "(x_min, y_min, x_max, y_max)")
+    body_probes = [
+        p for p in probes if p.quantity != "pressure" and p.quantity not in FLUID_QUANTITIES
+    ]
     if body_probes and not has_body:
         raise ValueError(f"probe {body_probes[0].name!r} records a body quantity: no body")
     for p in body_probes:
         if p.quantity not in rigid.BODY_QUANTITIES:
             raise ValueError(
                 f"probe {p.name!r}: quantity = {p.quantity!r} is not one of pressure, "
-                + ", ".join(rigid.BODY_QUANTITIES)
+                + ", ".join(FLUID_QUANTITIES + rigid.BODY_QUANTITIES)
             )
     pressure_probes = [(i, p) for i, p in enumerate(probes) if p.quantity == "pressure"]
     probe_idx = [p.index for _, p in pressure_probes if p.point is None]
@@ -183,7 +198,8 @@ def make_step(
     order = (
         [i for i, p in pressure_probes if p.point is None]
         + [i for i, p in pressure_probes if p.point is not None]
-        + [i for i, p in enumerate(probes) if p.quantity != "pressure"]
+        + [i for i, p in enumerate(probes) if p.quantity in FLUID_QUANTITIES]
+        + [i for i, p in enumerate(probes) if p in body_probes]
     )
     inverse_order = np.argsort(order)
 
@@ -191,14 +207,10 @@ def make_step(
 
         def renormalise(m):
             return gc_renormalisation(m, model.det_min, model.gc_safeguard)
-
-        pressure_gradient = gc_gradient
     else:
 
         def renormalise(m):
             return ops.renormalisation(m, model.det_min)
-
-        pressure_gradient = ops.cisph_gradient
 
     def body_force(t):
         if gravity is None:
@@ -228,6 +240,14 @@ def make_step(
             vals.append(
                 ops.interpolate(jnp.asarray(probe_pts, dtype), p.r, p.p, vol, h, ppe_j | ~fluid)
             )
+        for q in fluid_probes:
+            x0, y0, x1, y1 = q.region
+            inside = fluid & (p.r[:, 0] >= x0) & (p.r[:, 0] <= x1)
+            inside = inside & (p.r[:, 1] >= y0) & (p.r[:, 1] <= y1)
+            col = 0 if q.quantity == "max_x" else 1
+            lowest = x0 if col == 0 else y0
+            ext = jnp.max(jnp.where(inside, p.r[:, col], lowest))
+            vals.append(jnp.reshape(ext - q.offset, (1,)))
         if body_probes:
             vals.append(
                 jnp.stack([rigid.quantity(body_state, q.quantity) - q.offset for q in body_probes])
@@ -295,13 +315,20 @@ def make_step(
         rho_s = ops.summation_density(pr, pn.m, h)
         surface = ppe.free_surface(rho_s, kind_j, params.beta, rho0)
         if model.surface_divr is not None:
-            # second criterion (SPEC §6.1): a full support has ∇·r = 2; requiring ∇·r below
-            # the threshold too stops second-layer particles from flickering onto the surface
+            # second criterion (docs/method.md §6.1): a full support has ∇·r = 2, ≈ 1.85 one
+            # row under a flat surface; it keeps jittered or slowly thinning interior particles
+            # off the surface. Walls keep the density test alone: their dummies fill ∇·r.
             divr = -jnp.sum(ops.gather(pn.m / rho0, pr.j) * pr.f * pr.r**2, axis=1)
-            surface = surface & (divr < model.surface_divr)
+            surface = surface & ((divr < model.surface_divr) | ~solved)
         if has_body:  # the body's inner layers are dummies, never surface particles
             surface = surface & ppe_j
         unknown = ppe_j & ~surface
+        if has_walls and model.wall_contact == "continued":
+            # a wall particle at the contact line (a free-surface particle in its support) is
+            # not solved for: it takes the pressure continued from the fluid, like a dry wall.
+            # Solved, it can be asked to hold a receding film with tension (docs/method.md §6.2)
+            at_surface = jnp.any(ops.gather(surface & solved, pr.j) & pr.valid, axis=1)
+            unknown = unknown & ~(boundary & at_surface)
 
         # 4: PPE for p^{n+1}
         lump = has_dummies and model.wall_rows == "lumped"
@@ -314,6 +341,11 @@ def make_step(
             # terms; the weight 4κ (2 at κ = ½) makes the hydrostatic solution exact for any κ.
             w_b = 4.0 * params.kappa if model.laplacian == "hl" else 2.0
             pw = jnp.where(boundary[:, None] == bj, 1.0, jnp.where(boundary[:, None], w_b, 0.0))
+            # A wall group that is not solved for (on the free surface: a wall at the water
+            # line) carries no flux: its pair terms stay in the fluid rows, or nothing would
+            # stop the fluid there from flowing into the wall.
+            held = ops.gather(unknown[wall_of_j], pr.j)
+            pw = jnp.where(~boundary[:, None] & bj & ~held, 1.0, pw)
         else:
             pw = None
         source = ops.hs_source(ops.density_rate(pr, u_star, pn.m, pw), rho0, dt)
@@ -362,7 +394,17 @@ def make_step(
         if has_walls:
             # dry boundary is Dirichlet at the fluid's continued pressure (lagged to p^n)
             dry = boundary & ~unknown[wall_of_j]
-            p_cont = ppe.dry_wall_pressure(pn.p, r_star, pr.w, pr.j, fluid, dry, g, rho0)
+            # the fluid's pressure gradient at r*: p^n for the PPE's Dirichlet values (lagged),
+            # p^{n+1} for the corrector; V = m/ρ0 and L from every neighbour
+            vol0 = pn.m / rho0
+            l_cont, _ = gc_renormalisation(ops.correction_matrix(pr, vol0), model.det_min)
+
+            def fluid_gradient(p_):
+                return ops.difference_gradient(pr, p_, vol0, l_cont)
+
+            p_cont = ppe.dry_wall_pressure(
+                pn.p, r_star, pr.w, pr.j, fluid, dry, fluid_gradient(pn.p)
+            )
             offset = jnp.where(dry, p_cont, offset)
         p_new, info = ppe.solve(system, source, offset, pn.p, tol=tol, maxiter=physics.cg_maxiter)
         if model.clamp_negative:
@@ -370,8 +412,9 @@ def make_step(
 
         # 5: corrector, gradient at r* (walls/dummies carry ρ0: their summation density is
         # truncated at the outer layer and would inflate p_j/ρ_j²)
+        gc = model.gradient == "gc"
         rho_g = jnp.where(solved, rho_s, rho0)
-        if model.surface_mirror:
+        if model.surface_mirror or (gc and model.gc_density == "rho0"):
             rho_g = jnp.full_like(rho_s, rho0)
         vol = pn.m / rho_g
         mmat = ops.correction_matrix(pr, vol)
@@ -382,8 +425,19 @@ def make_step(
             lmat = jnp.where(near[:, None, None], l_full, lmat)
         p_grad = p_new
         if has_walls:
-            p_grad = ppe.dry_wall_pressure(p_new, r_star, pr.w, pr.j, fluid, dry, g, rho0)
-        grad_p = pressure_gradient(pr, p_grad, rho_g, pn.m, lmat)
+            p_grad = ppe.dry_wall_pressure(
+                p_new, r_star, pr.w, pr.j, fluid, dry, fluid_gradient(p_new)
+            )
+        # ⟨∇p/ρ⟩_i = Σ_j c_ij L_i∇_iW_ij: the pair terms are kept so that a body takes exactly
+        # the momentum the fluid receives from its particles
+        if gc and model.gc_density != "summation":
+            coef = gc_pair_coefficients(pr, p_grad, volume=vol, rho_i=rho_g)
+        elif gc:
+            coef = gc_summation_coefficients(pr, p_grad, rho_g, pn.m)
+        else:
+            coef = ops.cisph_pair_coefficients(pr, p_grad, rho_g, pn.m)
+        gw = ops.corrected_grad_w(pr, lmat)
+        grad_p = jnp.sum(coef[..., None] * gw, axis=1)
         u_new = jnp.where(solved[:, None], u_star - dt * grad_p, u_star)
         r_new = jnp.where(solved[:, None], pn.r + dt * u_new, pn.r)
         if has_body:  # --- rigid body: Newton's law with the fluid's pressure force (SPEC §9.3)
@@ -392,8 +446,8 @@ def make_step(
                     grad_p, pn.m, body=body_j, r=r_star, centre=body_pred.centre
                 )
             else:
-                force, torque = rigid.pressure_force(
-                    pr, p_grad, rho_g, pn.m, lmat, body=body_j, fluid=fluid, r=r_star,
+                force, torque = rigid.reaction_force(
+                    coef, gw, pn.m, j=pr.j, body=body_j, fluid=fluid, r=r_star,
                     centre=body_pred.centre,
                 )
             body_new = rigid.advance(state.body, body, force, torque, g, dt)
@@ -413,6 +467,7 @@ def make_step(
                 r_ref=r_star,
                 movable=fluid,
                 rho_ref=jnp.full_like(rho_s, rho0),
+                m=pn.m,
                 d0=pn.d0,
                 dt=dt,
                 alpha=params.alpha_ds,
@@ -420,6 +475,13 @@ def make_step(
                 direction=model.ds_direction,
             )
             r_new, u_new, ds_frac = res.r, res.u, res.active_fraction
+            if has_body:  # the body takes the reaction of DS on the fluid next to it
+                body_new = rigid.apply_impulse(
+                    body_new, body, res.reaction, body=body_j, r=r_new, dt=dt
+                )
+                rb, ub = rigid.kinematics(body_new)
+                r_new = r_new.at[body_idx].set(rb)
+                u_new = u_new.at[body_idx].set(ub)
 
         if model.shifting > 0:
             r_new = particle_shift(

@@ -44,13 +44,16 @@ def run_case(
     seed: int = 0,
     progress: bool = False,
     overrides: dict | None = None,
+    layout: str = "relaxed",
 ) -> dict:
     """One cell: RMSE [Pa] at the wall particle and the interpolated probe, plus diagnostics.
-    overrides: model fields changed from the preset (e.g. the quiet-water additions)."""
+    overrides: model fields changed from the preset (e.g. the quiet-water additions);
+    layout: the irregular cases' layout (oscillating_gravity.build)."""
     model = PRESETS[model_name]
     if overrides:
         model = model.replace(**overrides)
-    scene = oscillating_gravity.build(model=model, case=case, dx=dx, width=width, seed=seed)
+    scene = oscillating_gravity.build(model=model, case=case, dx=dx, width=width, seed=seed,
+                                      layout=layout)
     sim = Simulation(scene, model, dtype=dtype)
     row = {
         "model": model_name,
@@ -101,9 +104,12 @@ def reproduce(
     dtype: str = "float64",
     progress: bool = False,
     overrides: dict | None = None,
+    layout: str = "relaxed",
+    command: str | None = None,
 ) -> list[dict]:
-    """Run every (model, case); write table1.csv, table1.md and p(t) figures into ``out``.
-    overrides: model fields changed in every preset (recorded in table1.md)."""
+    """Run every (model, case); write table1.csv, table1.md, p(t) figures and a manifest into
+    ``out``. overrides: model fields changed in every preset (recorded in table1.md);
+    layout: the irregular cases' layout; command: what to record as the command."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
@@ -111,14 +117,28 @@ def reproduce(
     for case in cases:
         for m in models:
             row = run_case(m, case, dx=dx, t_end=t_end, width=width, dtype=dtype,
-                           progress=progress, overrides=overrides)
+                           progress=progress, overrides=overrides, layout=layout)
             print(
                 f"{m} {case}: wall {row['rmse_wall']:.2f} Pa, probe {row['rmse_probe']:.2f} Pa "
                 f"({row['status']}, {row['wall_s']:.0f} s)",
                 flush=True,
             )
             rows.append(row)
+            _write_csv(out, rows)  # after every run: a stopped reproduction keeps its rows
     total = time.perf_counter() - t0
+    _write_csv(out, rows)
+    _markdown(out / "table1.md", rows, models, cases, dx=dx, t_end=t_end, dtype=dtype, total=total,
+              overrides=overrides)
+    _figures(out, rows)
+    from jisph.manifest import write_manifest
+
+    write_manifest(out, command=command, dx=dx, t_end=t_end, width=width, dtype=dtype,
+                   layout=layout, overrides=overrides or {}, runtime_s=round(total, 1))
+    print(f"table1: {len(rows)} runs in {total:.0f} s (dx = {dx} m, t_end = {t_end} s, {dtype})")
+    return rows
+
+
+def _write_csv(out: Path, rows: list[dict]) -> None:
     with open(out / "table1.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["model", "case", "rmse_wall", "rmse_probe"])
@@ -143,11 +163,6 @@ def reproduce(
         w.writeheader()
         for r in rows:
             w.writerow({k: r.get(k, "") for k in keys})
-    _markdown(out / "table1.md", rows, models, cases, dx=dx, t_end=t_end, dtype=dtype, total=total,
-              overrides=overrides)
-    _figures(out, rows)
-    print(f"table1: {len(rows)} runs in {total:.0f} s (dx = {dx} m, t_end = {t_end} s, {dtype})")
-    return rows
 
 
 def _markdown(path, rows, models, cases, *, dx, t_end, dtype, total, overrides=None):

@@ -34,7 +34,8 @@ from jisph.model import MODEL3
 from jisph.scenes import oscillating_gravity as og
 from jisph.state import Kind
 
-TWIN = dict(case="CASE4", dx=0.01, width=0.2, depth=0.05, dt=5e-4, jitter=0.3)
+TWIN = dict(case="CASE4", dx=0.01, width=0.2, depth=0.05, dt=5e-4, jitter=0.3,
+            layout="jittered")
 N_STEPS = 5
 
 
@@ -91,7 +92,8 @@ def test_cli_calibrate(tmp_path, capsys):
     from jisph.cli import main
 
     rc = main(["calibrate", "oscillating-gravity", "--case", "CASE4", "--dx", "0.01",
-               "--width", "0.2", "--depth", "0.05", "--jitter", "0.3", "--dt", "5e-4",
+               "--width", "0.2", "--depth", "0.05", "--jitter", "0.3", "--layout", "jittered",
+               "--dt", "5e-4",
                "--steps", "3", "--iters", "2", "--twin", "0.85", "--out", str(tmp_path)])
     assert rc == 0
     for f in ("loss.csv", "result.json", "calibration.png"):

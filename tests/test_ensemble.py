@@ -18,7 +18,7 @@ from jisph.ensemble import Ensemble
 from jisph.model import MODEL3
 from jisph.scenes import oscillating_gravity as og
 
-KW = dict(case="CASE4", dx=0.01, width=0.2, depth=0.05, dt=5e-4)
+KW = dict(case="CASE4", dx=0.01, width=0.2, depth=0.05, dt=5e-4, layout="jittered")
 SEEDS = [0, 1, 2]
 T_END = 0.015  # 30 steps
 SKIN = 0.05 * 1.3 * 0.01  # a thin skin (0.05 h) so that the lists are rebuilt during the run

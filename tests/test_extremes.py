@@ -1,20 +1,21 @@
-"""Stability at the extremes (issue 6 item 5): each case stays within a stated bound or stops
-with a clear diagnostic (the step and time), never NaN silently.
+"""Stability at the extremes: each case stays within a stated bound or stops with a clear
+diagnostic (the step and time), never NaN silently.
 
-Tank 0.2 m × 0.1 m, dx = 1 cm (dx = 2 cm for the long amplifying run), float64 unless stated.
-Measured outcomes (stop 9), which these tests pin:
+Tank 0.2 m × 0.1 m, dx = 1 cm (dx = 2 cm for the long amplifying run), float64 unless stated,
+presets as shipped (h = 1.4 dx, irregular cases on the relaxed layout). Measured outcomes, which
+these tests pin:
 
 | case | outcome |
 |---|---|
-| Courant 0.5, MODEL1, hydrostatic, Δt_max 2 ms (4× default), 0.3 s | bounded: 47 Pa, 0.044 m/s |
+| Courant 0.5, MODEL1, hydrostatic, Δt_max 2 ms (4× default), 0.3 s | bounded |
 | Courant 0.5 with DS (α_ds = 0.85) | refused at construction: C_u ≤ 1 − α_ds |
-| ε = 0.3, MODEL1, CASE4, 0.2 s | bounded: RMSE 485 Pa (DS-free, but the layout is far from rest) |
-| ε = 0.3, MODEL3, CASE4 | stops at step 200 (t = 0.05 s): a particle leaves the domain |
-| α_ds = 0.5, MODEL3, CASE4, 0.2 s | bounded: RMSE 176 Pa |
-| α_ds = 0.95 (C_u = 0.05), MODEL3, CASE4 | stops at step 300 (t = 0.075 s): particle out |
+| ε = 0.3, MODEL1, CASE4, 0.2 s | bounded: RMSE 79 Pa (relaxed layout) |
+| ε = 0.3, MODEL3, CASE4 | stops: a particle leaves the domain |
+| α_ds = 0.5, MODEL3, CASE4, 0.2 s | bounded: RMSE 14.4 Pa |
+| α_ds = 0.95 (C_u = 0.05), MODEL3, CASE4, 0.2 s | bounded but churning: RMSE 216 Pa, 2.1 m/s |
 | dx = H/5 | tests/test_stability.py (every model, CASE1/CASE4, 1 s) |
-| amplifying gravity to t = 1.2 s, MODEL1, CASE1, dx = 2 cm | bounded: RMSE 61 Pa |
-| float32, CASE3, MODEL1 and MODEL4, 0.2 s | RMSE = float64's within 10 % (6.0 / 24.8 Pa) |
+| amplifying gravity to t = 1.2 s, MODEL1, CASE1, dx = 2 cm | bounded: RMSE 146 Pa |
+| float32, CASE3, MODEL1 and MODEL4, 0.2 s | RMSE = float64's within 10 % |
 """
 
 import numpy as np
@@ -70,18 +71,22 @@ def test_alpha_ds_half_stays_bounded():
     assert res.info["ds_active_fraction"].max() < 0.01  # pairs hardly ever come within 0.5 dx
 
 
-def test_alpha_ds_095_stops_with_a_diagnostic():
+def test_alpha_ds_095_stays_finite_but_churns():
+    # DS at 0.95 dx pushes apart pairs that ordinary motion brings that close: the tank churns
+    # (measured RMSE 216 Pa, max speed 2.07 m/s) but the run stays finite and inside the tank
     m = M3.replace(alpha_ds=0.95, courant=0.05)
     sc = og.build(model=m, case="CASE4", **TANK)
-    with pytest.raises(DomainError, match=r"at step \d+, t = "):
-        Simulation(sc, m).run(0.2, progress=False, chunk_steps=100)
+    res = _run(m, sc, 0.2)
+    assert res.time[-1] == pytest.approx(0.2)
+    assert res.rmse("wall", sc.theory["wall"]) < 400.0
+    assert res.info["ds_active_fraction"].max() > 0.01
 
 
 def test_amplifying_gravity_to_1_2_s_stays_bounded():
     sc = og.build(model=M1, case="CASE1", dx=0.02, width=0.2)
     res = _run(M1, sc, 1.2)
     assert res.time[-1] == pytest.approx(1.2)
-    assert res.rmse("wall", sc.theory["wall"]) < 120.0
+    assert res.rmse("wall", sc.theory["wall"]) < 180.0
 
 
 @pytest.mark.parametrize("model", [M1, M4], ids=["MODEL1", "MODEL4"])

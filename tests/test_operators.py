@@ -78,7 +78,7 @@ def test_cisph_gradient_offset_error_off_lattice():
     """Off-lattice the symmetric form carries 2 p_i/ρ_i² Σ_j m_j L_i∇W_ij on top of the
     antisymmetric (GC) form; check that decomposition to round-off, and that the extra term is
     what makes it inexact (it vanishes for p ≡ 0 offset on a regular lattice, above)."""
-    from jisph.transforms import gc_gradient
+    from jisph.transforms.gc import gc_gradient_summation as gc_gradient
 
     r, pr, m, inner, h = cloud(n=30, jitter=0.1)
     rho = ops.summation_density(pr, m, h)

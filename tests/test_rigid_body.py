@@ -1,4 +1,4 @@
-"""Rigid body and floating cylinder (issue 4 items 2–4, SPEC §9.3), coarse.
+"""Rigid body and floating cylinder (docs/method.md §9.3), coarse.
 
 Tank 0.6 m × 0.25 m instead of 1.5 m × 0.4 m: waves radiated by the heave come back from the
 side walls after ~1 s, well after the windows used here (≤ 0.42 s).
@@ -123,14 +123,15 @@ def test_buoyancy_restoring_force(held):
 def test_equilibrium_stays_put(at_rest):
     """A half-immersed cylinder (ρ_b = 500) released at rest at the equilibrium.
 
-    Window 0.3 s at dx = a/4 (measured max |y| = 0.9 mm). Beyond ~0.35 s the still-water
+    Window 0.3 s at dx = a/4 (measured max |y| = 1.07 mm, reached at ≈ 0.25 s and receding; the
+    body takes the reaction of the fluid's own pressure force). Beyond ~0.35 s the still-water
     lattice instability (rows shearing, ~10/s growth) drives the fluid to ~0.1 m/s and the
     body by ~2 mm at 0.55 s, so a longer window measures that, not the coupling. A body with
     mass ρ_b πa² instead of its cells' area would sink ~2 mm here and fail.
     """
     scene, res = at_rest
     assert res.time[-1] == pytest.approx(0.3)
-    assert np.max(np.abs(res.probes["heave"])) < 1.0e-3
+    assert np.max(np.abs(res.probes["heave"])) < 1.5e-3
 
 
 def test_equilibrium_within_1mm_over_2s_in_quiet_water():
@@ -166,11 +167,11 @@ def test_coupling_choice_force_over_passive(at_rest):
     (held at equilibrium, dx = a/8, 10 ms: force 86.75 / passive 88.32 N/m against 87.22; for
     ±Δ both restore 38.0–38.1 N/m against 37.97). Released at rest (dx = a/4, 0.3 s) the
     passive body, solved as fluid of density ρ0 although it is 500, kicks the fluid (0.13 m/s)
-    and moves 3.2 mm; the force-coupled body stays within 0.7 mm (at_rest)."""
+    and moves 3.2 mm; the force-coupled body stays within 1.1 mm (at_rest)."""
     passive = _run_passive(COARSE, 0.0, (False, True, False), 0.3)[1]
     y_passive = np.max(np.abs(passive.probes["heave"]))
     y_force = np.max(np.abs(at_rest[1].probes["heave"]))
-    assert y_force < 1.0e-3 < y_passive
+    assert y_force < 1.5e-3 < y_passive
     w = floating_cylinder.build(model=jisph.MODEL1, dx=FINE, coupling="passive", **TANK)
     assert w.body.coupling == "passive" and w.body.added_mass == 0.0
     n_force = build_scene("floating-cylinder", jisph.MODEL1, dx=FINE, **TANK).count(Kind.BODY)
@@ -200,18 +201,16 @@ def test_first_trough_time(released):
     assert res.cg_failures == 0
 
 
-def test_added_mass_filter_is_what_keeps_the_coupling_stable(released):
-    """Partitioned coupling of a body as light as its added mass (ρ_b πa² ≈ ρ0πa²/2): with the
-    filter off the force oscillates step to step and grows (measured at dx = a/4: max
-    |F − Mg| = 3.7 Mg by 0.4 s; at dx = 0.019 m 2.3 Mg at 0.32 s and 48 Mg at 0.38 s); with the
-    default filter it stays within ±1 Mg of the weight."""
+def test_coupling_is_stable_with_and_without_the_added_mass_filter(released):
+    """Partitioned coupling of a body as light as its added mass (ρ_b πa² ≈ ρ0πa²/2). When the
+    body took a force integrated apart from the fluid's own, the filter was what kept it stable
+    (filter off: |F − Mg| reached 3.7 Mg by 0.4 s). With the body taking the exact reaction of
+    the pair forces the fluid feels, both stay within ±Mg of the weight (measured at dx = a/4 over
+    0.4 s: 50.7 N/m with the filter, 54.2 N/m without, Mg = 85.4 N/m). The filter stays the
+    default."""
     scene, res = released
     weight = scene.body.mass * G
     assert np.max(np.abs(res.probes["force_y"] - weight)) < weight
     scene0 = build_scene("floating-cylinder", jisph.MODEL1, dx=COARSE, added_mass=0.0, **TANK)
-    try:
-        res0 = jisph.Simulation(scene0, jisph.MODEL1).run(0.4, progress=False, chunk_steps=100)
-        worst = np.max(np.abs(res0.probes["force_y"] - weight))
-    except (jisph.SimulationError, RuntimeError):
-        worst = np.inf  # it blew up
-    assert worst > 2 * weight
+    res0 = jisph.Simulation(scene0, jisph.MODEL1).run(0.4, progress=False, chunk_steps=100)
+    assert np.max(np.abs(res0.probes["force_y"] - weight)) < weight

@@ -17,10 +17,10 @@ RHO0 = 1000.0
 @pytest.mark.parametrize("jitter", [0.0, 0.15])
 def test_gc_exact_for_linear_pressure_in_bulk(jitter):
     r, pr, m, inner, h = cloud(n=30, jitter=jitter)
-    rho = jnp.full(len(r), RHO0)  # uniform density: p/ρ² is linear when p is
-    lmat, _ = gc_renormalisation(ops.correction_matrix(pr, m / rho), det_min=0.3)
+    vol = m / RHO0
+    lmat, _ = gc_renormalisation(ops.correction_matrix(pr, vol), det_min=0.3)
     p = 4000.0 + 250.0 * r[:, 0] - 9810.0 * r[:, 1]
-    g = np.asarray(gc_gradient(pr, p, rho, m, lmat))[inner] * RHO0
+    g = np.asarray(gc_gradient(pr, p, lmat, volume=vol, rho_i=RHO0))[inner] * RHO0
     assert np.max(np.abs(g - np.array([250.0, -9810.0]))) < 1e-9 * 9810
 
 

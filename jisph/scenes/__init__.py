@@ -4,7 +4,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from jisph.scenes import floating_cylinder, hydrostatic, oscillating_gravity, square_patch
+from jisph.scenes import (
+    dam_break,
+    floating_cylinder,
+    hydrostatic,
+    oscillating_gravity,
+    square_patch,
+)
 from jisph.scenes.builder import Scene, SceneBuilder, constant_gravity, lattice
 
 SCENES: dict[str, Callable[..., Scene]] = {
@@ -12,6 +18,7 @@ SCENES: dict[str, Callable[..., Scene]] = {
     "oscillating-gravity": oscillating_gravity.build,
     "square-patch": square_patch.build,
     "floating-cylinder": floating_cylinder.build,
+    "dam-break": dam_break.build,
 }
 
 

@@ -15,11 +15,13 @@ from dataclasses import dataclass, field
 import jax.numpy as jnp
 import numpy as np
 
+from jisph.model import Model
 from jisph.rigid import BodySpec
 from jisph.state import Kind
 from jisph.step import Physics, Probe
 
 G = 9.81  # m/s²
+DEFAULT_H_OVER_DX = Model().h_over_dx
 
 
 def constant_gravity(g: float = G) -> Callable:
@@ -50,6 +52,8 @@ class _Block:
     r: np.ndarray
     kind: int
     u: np.ndarray
+    lattice: np.ndarray | None = None  # fluid: the positions before jitter
+    relax: bool = False
 
 
 @dataclass(frozen=True)
@@ -96,7 +100,10 @@ class SceneBuilder:
     number of wall layers ceil(2h/dx); rho0: fluid density [kg/m³].
     """
 
-    def __init__(self, *, dx: float, h_over_dx: float = 1.3, rho0: float = 1000.0, name="custom"):
+    def __init__(
+        self, *, dx: float, h_over_dx: float = DEFAULT_H_OVER_DX, rho0: float = 1000.0,
+        name="custom",
+    ):
         if not dx > 0:
             raise ValueError(f"dx = {dx} must be > 0 (metres)")
         if not 1.0 <= h_over_dx <= 2.0:
@@ -131,30 +138,36 @@ class SceneBuilder:
         seed: int = 0,
         velocity: Callable[[np.ndarray], np.ndarray] | None = None,
         keep: Callable[[np.ndarray], np.ndarray] | None = None,
+        relax: bool = False,
     ) -> SceneBuilder:
         """Fluid particles on the lattice from ``lower`` to ``upper`` [m] (particle centres,
         both included). jitter ε in [0, 0.5): each particle is displaced by a uniform offset
         in ±ε·dx per axis, drawn with ``seed``. velocity: r (n, 2) → u (n, 2) [m/s].
         keep: r (n, 2) → (n,) bool, the points to keep (e.g. outside a body).
+        relax: pack the jittered particles at build time so that their density is uniform
+        again (:mod:`jisph.scenes.packing`; the settings and the result go into the config).
         """
         if not 0.0 <= jitter < 0.5:
             raise ValueError(f"jitter = {jitter} is outside the allowed range [0, 0.5)")
-        r = lattice(lower, upper, self.dx)
+        r0 = lattice(lower, upper, self.dx)
+        r = r0
         if jitter > 0:
             rng = np.random.default_rng(seed)
-            r = r + rng.uniform(-jitter, jitter, size=r.shape) * self.dx
+            r = r0 + rng.uniform(-jitter, jitter, size=r0.shape) * self.dx
         if keep is not None:
-            r = r[np.asarray(keep(r), bool)]
+            kept = np.asarray(keep(r), bool)
+            r, r0 = r[kept], r0[kept]
         u = np.zeros_like(r) if velocity is None else np.asarray(velocity(r), float)
         if u.shape != r.shape:
             raise ValueError(f"velocity(r) must return shape {r.shape}, got {u.shape}")
-        self._blocks.append(_Block(r=r, kind=Kind.FLUID, u=u))
+        self._blocks.append(_Block(r=r, kind=Kind.FLUID, u=u, lattice=r0, relax=relax))
         self.config.setdefault("fluid", []).append(
             {
                 "lower": list(map(float, lower)),
                 "upper": list(map(float, upper)),
                 "jitter": jitter,
                 "seed": seed,
+                "relax": relax,
             }
         )
         return self
@@ -280,6 +293,24 @@ class SceneBuilder:
         self._probes.append(("body", name, (quantity, float(offset)), None))
         return self
 
+    def probe_extent(
+        self, name: str, quantity: str, region, offset: float = 0.0
+    ) -> SceneBuilder:
+        """Record the largest x (``"max_x"``) or y (``"max_y"``) [m] of the fluid particles
+        inside ``region`` = (x_min, y_min, x_max, y_max) [m], minus ``offset``."""
+        from jisph.step import FLUID_QUANTITIES
+
+        if quantity not in FLUID_QUANTITIES:
+            raise ValueError(
+                f"quantity = {quantity!r} is not one of {', '.join(FLUID_QUANTITIES)}"
+            )
+        region = tuple(map(float, region))
+        if len(region) != 4 or region[2] <= region[0] or region[3] <= region[1]:
+            raise ValueError(f"region = {region} must be (x_min, y_min, x_max, y_max) with "
+                             "x_max > x_min and y_max > y_min")
+        self._probes.append(("extent", name, (quantity, region, float(offset)), None))
+        return self
+
     def build(self) -> Scene:
         """Validate and freeze the scene."""
         if not self._blocks or not any(b.kind == Kind.FLUID for b in self._blocks):
@@ -289,6 +320,13 @@ class SceneBuilder:
         kind = np.concatenate([np.full(len(b.r), b.kind, np.int32) for b in self._blocks])
         fluid = kind == Kind.FLUID
         dx = self.dx
+        if any(b.relax for b in self._blocks):
+            from jisph.scenes.packing import relax_layout
+
+            r_lat = np.concatenate([b.r if b.lattice is None else b.lattice for b in self._blocks])
+            free = np.concatenate([np.full(len(b.r), b.relax) for b in self._blocks])
+            r, report = relax_layout(r, r_lat, free, dx=dx, h_over_dx=self.h_over_dx)
+            self.config["relaxation"] = report
         if self._tank is not None:
             x0, y0, x1, y1, closed = self._tank
             rf = r[fluid]
@@ -330,6 +368,8 @@ class SceneBuilder:
                     raise ValueError(f"probe {name!r}: no particle of kind {pk!r}")
                 i = int(cand[_nearest(np.asarray([pt]), r[cand])[0]])
                 probes.append(Probe(name=name, index=i))
+            elif kind_p == "extent":
+                probes.append(Probe(name=name, quantity=pt[0], region=pt[1], offset=pt[2]))
             elif kind_p == "body":
                 if self._body is None:
                     raise ValueError(f"probe {name!r}: the scene has no body (call add_body)")

@@ -20,6 +20,7 @@ from jisph.state import Kind
 T_PERIOD = 0.04  # s
 DELTA = 0.1
 PSI = 0.024
+LAYOUTS = ("relaxed", "jittered")
 CASES = {
     "CASE1": ("amplifying", False),
     "CASE2": ("amplifying", True),
@@ -58,10 +59,15 @@ def build(
     depth: float = 0.1,
     jitter: float = 0.1,
     seed: int = 0,
+    layout: str = "relaxed",
     nu: float = 1e-6,
     dt: float | None = None,
 ) -> Scene:
     """The oscillating-gravity tank for ``case`` (CASE1–4); jitter ε applies to irregular cases.
+
+    layout: how the irregular cases are made: ``"relaxed"`` (default: the lattice jittered by
+    ±ε dx, then packed to uniform density, jisph.scenes.packing) or ``"jittered"`` (the
+    jitter alone, with its ~0.3 ε density errors).
 
     dt: fixed step [s], default T/160 = 0.25 ms (see hydrostatic.build on the step size).
     Probes: ``wall`` (the bottom-centre wall
@@ -78,8 +84,14 @@ def build(
         raise ValueError(f"dx = {dx} is too coarse: depth needs at least 4 dx")
     b = SceneBuilder(dx=dx, h_over_dx=model.h_over_dx, name="oscillating-gravity")
     b.add_tank(width=width, height=depth + 4 * dx)
+    if layout not in LAYOUTS:
+        raise ValueError(f"layout = {layout!r} is not one of {', '.join(LAYOUTS)}")
     b.add_fluid(
-        (dx, dx), (width - dx, depth + 1e-9 * dx), jitter=jitter if irregular else 0.0, seed=seed
+        (dx, dx),
+        (width - dx, depth + 1e-9 * dx),
+        jitter=jitter if irregular else 0.0,
+        seed=seed,
+        relax=irregular and layout == "relaxed" and jitter > 0,
     )
 
     def gravity(t):
@@ -94,7 +106,8 @@ def build(
     b.probe_particle("wall", (xc, 0.0), kind=Kind.WALL)
     b.probe_point("interp", (xc, 0.0))
     b.config.update(
-        {"case": key, "mode": mode, "irregular": irregular, "width": width, "depth": depth}
+        {"case": key, "mode": mode, "irregular": irregular, "width": width, "depth": depth,
+         "layout": layout if irregular else "regular"}
     )
     scene = b.build()
     rho0 = scene.physics.rho0

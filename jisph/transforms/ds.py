@@ -19,6 +19,9 @@ class DSResult(NamedTuple):
     r: Array
     u: Array
     active_fraction: Array
+    #: (N, 2) momentum [kg m/s per m] each particle that DS may not move received from the
+    #: movable particles it pushed (zero without ``m``): the reaction a rigid body takes
+    reaction: Array
 
 
 def _safe_sqrt(x: Array) -> Array:
@@ -46,13 +49,15 @@ def dynamic_stabilizer(
     alpha,
     cutoff: float,
     direction: str = "pre_corrector",
+    m: Array | None = None,
 ) -> DSResult:
     """Push every pair closer than d_ij = α(d_i + d_j)/2 apart to exactly d_ij along ê_ij.
 
     r, u: post-corrector positions [m] and velocities [m/s]; j: (N, K) neighbour index;
     r_ref: pre-corrector positions r* for ê (``pre_corrector``); movable: particles DS may
     move (fluid); rho_ref: material density [kg/m³]; d0: initial spacing [m]; dt: step [s];
-    cutoff: kernel support 2h [m], the pair set the active fraction is counted over.
+    cutoff: kernel support 2h [m], the pair set the active fraction is counted over;
+    m: masses [kg/m], needed for the reaction on particles DS may not move.
     Applies a_i = −Σ_j Π_ij ê_ij as u += Δt a, r += Δt² a (SPEC §8, paper eq. 3–5).
     """
     n = r.shape[0]
@@ -89,4 +94,11 @@ def dynamic_stabilizer(
 
     n_pairs = jnp.sum(real & movable[:, None] & (dist < cutoff))
     frac = jnp.sum(active) / jnp.maximum(n_pairs, 1)
-    return DSResult(r=r + disp, u=u + disp / dt, active_fraction=frac)
+    if m is None:
+        reaction = jnp.zeros_like(r)
+    else:
+        # i moved by −shift_ij ê_ij alone: j (fixed) takes +m_i shift_ij ê_ij/Δt
+        push = jnp.where(gather(movable, j), 0.0, shift)
+        give = (m[:, None] * push / dt)[..., None] * e
+        reaction = jnp.zeros((n + 1, 2), r.dtype).at[j.ravel()].add(give.reshape(-1, 2))[:n]
+    return DSResult(r=r + disp, u=u + disp / dt, active_fraction=frac, reaction=reaction)

@@ -1,4 +1,21 @@
-"""GC: the renormalised (Oger) pressure gradient, SPEC §7 (paper eq. 1–2)."""
+"""GC: the renormalised (Oger) pressure gradient, SPEC §7 (paper eq. 1–2), docs/method.md §7.
+
+Which density goes into eq. 1 decides whether the operator is exact. The default,
+``"rho0"``, is the constant-density difference form of the MPS gradient correction the paper
+follows:
+
+    ⟨∇p/ρ⟩_i = (1/ρ0) Σ_j V_j (p_j − p_i) L_i∇_iW_ij,   V_j = m_j/ρ0 (also inside L_i).
+
+It is exact for every linear pressure field wherever L_i = M_i⁻¹, whatever the particle
+layout, so an exact hydrostatic field balances gravity to round-off on a jittered layout.
+With the summation density in eq. 1 (``"summation"``) the sum approximates
+∇p/ρ − 2p∇ρ/ρ² instead: a force along ∇ρ proportional to p. Under positive pressure (a tank)
+it pulls particles towards denser places, a compressive instability; under negative pressure
+(the rotating patch) the same term pushes the band under the free surface outwards and keeps it
+dense, which hides a weakness of the density-only surface test there. Oger's own form
+(``"oger"``, (1/ρ_i) Σ V_j (p_j − p_i) L_i∇W with V_j = m_j/ρ_j) is exact for linear p only
+where ρ_i = ρ0, and off by ρ0/ρ_i − 1 elsewhere. Both are kept for comparison.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +23,9 @@ import jax.numpy as jnp
 from jax import Array
 
 from jisph.operators import Pairs, corrected_grad_w, det2, gather, inv2
+
+#: the densities eq. 1 can be evaluated with (Model.gc_density)
+GC_DENSITIES = ("rho0", "summation", "oger")
 
 
 def gc_renormalisation(
@@ -29,8 +49,32 @@ def gc_renormalisation(
     raise ValueError(f"gc_safeguard = {safeguard!r} is not one of identity, blend")
 
 
-def gc_gradient(pr: Pairs, p: Array, rho: Array, m: Array, lmat: Array) -> Array:
-    """⟨∇p/ρ⟩_i = Σ_j m_j (p_j/ρ_j² − p_i/ρ_i²) L_i∇_iW_ij [m/s²] (SPEC §7, paper eq. 1)."""
+def gc_pair_coefficients(
+    pr: Pairs, p: Array, *, volume: Array, rho_i: Array | float
+) -> Array:
+    """c_ij = V_j (p_j − p_i)/ρ_i, so that ⟨∇p/ρ⟩_i = Σ_j c_ij L_i∇_iW_ij (N, K)."""
+    rho_i = jnp.broadcast_to(jnp.asarray(rho_i, p.dtype), p.shape)
+    return gather(volume, pr.j) * (gather(p, pr.j) - p[:, None]) / rho_i[:, None]
+
+
+def gc_gradient(
+    pr: Pairs, p: Array, lmat: Array, *, volume: Array, rho_i: Array | float
+) -> Array:
+    """GC pressure gradient ⟨∇p/ρ⟩_i = (1/ρ_i) Σ_j V_j (p_j − p_i) L_i∇_iW_ij [m/s²]
+    (docs/method.md §7, paper eq. 1). volume: V_j [m²], the same as inside L_i; rho_i: the
+    density dividing the sum (ρ0 for the default form) [kg/m³]."""
+    coef = gc_pair_coefficients(pr, p, volume=volume, rho_i=rho_i)
+    return jnp.sum(coef[..., None] * corrected_grad_w(pr, lmat), axis=1)
+
+
+def gc_summation_coefficients(pr: Pairs, p: Array, rho: Array, m: Array) -> Array:
+    """c_ij = m_j (p_j/ρ_j² − p_i/ρ_i²): eq. 1 read with the summation density
+    (``gc_density="summation"``; not exact for linear p where ρ varies, see module doc)."""
     q = p / rho**2
-    coef = gather(m, pr.j) * (gather(q, pr.j) - q[:, None])
+    return gather(m, pr.j) * (gather(q, pr.j) - q[:, None])
+
+
+def gc_gradient_summation(pr: Pairs, p: Array, rho: Array, m: Array, lmat: Array) -> Array:
+    """Σ_j m_j (p_j/ρ_j² − p_i/ρ_i²) L_i∇_iW_ij [m/s²], see :func:`gc_summation_coefficients`."""
+    coef = gc_summation_coefficients(pr, p, rho, m)
     return jnp.sum(coef[..., None] * corrected_grad_w(pr, lmat), axis=1)

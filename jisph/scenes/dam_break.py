@@ -1,0 +1,68 @@
+"""Dam break: a water column a wide and 2a high collapsing in a dry tank 4a × 3a.
+
+The column stands against the left wall (Koshizuka & Oka 1996, a = 0.146 m; Martin & Moyce
+1952 for the same aspect ratio). The surge front Z = x_front/a is recorded against the
+dimensionless time T = t·sqrt(2g/a), x_front being the largest x of the fluid particles within
+2 dx of the floor (probe ``front``, in metres from the left wall); ``height`` is the column's
+residual height on the left wall (the largest y of the fluid within 2 dx of it).
+:func:`front_data` gives the experiments' Z(T).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from importlib import resources
+
+import numpy as np
+
+from jisph.model import Model
+from jisph.scenes.builder import G, Scene, SceneBuilder, constant_gravity
+
+
+def build(
+    *,
+    model: Model,
+    a: float = 0.146,
+    dx: float | None = None,
+    g: float = G,
+    nu: float = 1e-6,
+    dt_max: float | None = None,
+) -> Scene:
+    """The dam break with column width ``a`` [m] (height 2a, tank 4a × 3a); dx defaults to
+    a/40 (3 200 fluid particles). dt_max caps the adaptive step, default
+    0.05·dx/sqrt(2 g a) (the hydrostatic tank's cap for the column's depth 2a)."""
+    if not a > 0:
+        raise ValueError(f"a = {a} must be > 0 (metres)")
+    dx = a / 40 if dx is None else dx
+    if not dx > 0:
+        raise ValueError(f"dx = {dx} must be > 0 (metres)")
+    if a < 8 * dx:
+        raise ValueError(f"dx = {dx} is too coarse: the column width a = {a} needs >= 8 dx")
+    width, height = 4 * a, 3 * a
+    b = SceneBuilder(dx=dx, h_over_dx=model.h_over_dx, name="dam-break")
+    b.add_tank(width=width, height=height)
+    b.add_fluid((dx, dx), (a + 1e-9 * dx, 2 * a + 1e-9 * dx))
+    b.set_gravity(constant_gravity(g))
+    b.set_viscosity(nu)
+    b.set_time_step(dt_max=dt_max if dt_max is not None else 0.05 * dx / math.sqrt(2 * g * a))
+    b.pad_domain(top=height - 2 * a + 2 * dx)
+    b.probe_extent("front", "max_x", (0.0, 0.0, width, 2 * dx))
+    b.probe_extent("height", "max_y", (0.0, 0.0, 2 * dx, height))
+    b.config.update({"a": a, "width": width, "height": height, "g": g})
+    return b.build()
+
+
+def time_scale(a: float = 0.146, g: float = G) -> float:
+    """sqrt(a/(2g)) [s]: t = T·time_scale."""
+    return math.sqrt(a / (2 * g))
+
+
+def front_data() -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Experimental surge fronts {source: (T, Z)} (see jisph/data/dam_break_front.csv)."""
+    text = resources.files("jisph").joinpath("data/dam_break_front.csv").read_text()
+    rows = [r for r in csv.reader(line for line in text.splitlines() if not line.startswith("#"))]
+    out: dict[str, list] = {}
+    for src, t, z in rows[1:]:
+        out.setdefault(src, []).append((float(t), float(z)))
+    return {k: (np.array([p[0] for p in v]), np.array([p[1] for p in v])) for k, v in out.items()}

@@ -1,0 +1,141 @@
+"""Relaxed irregular layouts: a short particle packing of a jittered lattice before t = 0.
+
+A lattice jittered by ±ε dx per axis has summation-density errors of about 0.3 ε (3 % at
+ε = 0.1, h = 1.3 dx), so an incompressible scheme starts by pushing those errors out at
+speeds of order 0.3 ε dx/Δt, and ρ < β ρ0 flags interior particles as free surface. The packing
+here removes the density errors while keeping most of the disorder (docs/method.md §9.1).
+
+Each iteration moves the free particles down the gradient of the particle concentration
+C_i = Σ_j V W_ij (Fickian shifting, as in Lind et al. 2012, used here as a packing):
+
+    δr_i = −A h² (∇C_i − ∇C_i^lattice),   |δr_i| ≤ 0.1 dx,
+
+where ∇C_i^lattice is the same sum on the unperturbed lattice. Subtracting it leaves the
+truncated supports at walls and free surfaces as they are, so the packing neither pushes
+particles through the surface nor away from walls. Boundary particles and the particles on
+the free surface of the lattice stay where they are. The iterate with the smallest spread of
+C over the free particles is kept (the flow is a gradient descent of Σ C and creeps on after
+it has converged).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jisph import kernel
+from jisph import operators as ops
+
+#: defaults of :func:`relax_layout`, recorded in every relaxed scene's config
+ITERATIONS = 40
+COEFFICIENT = 0.25
+HOLD_SURFACE = False
+
+
+def _concentration(r, idx, vol, h):
+    pr = ops.make_pairs(r, idx, h)
+    c = vol * kernel.w0(h) + jnp.sum(vol * pr.w, axis=1)
+    divr = -jnp.sum(vol * pr.f * pr.r**2, axis=1)
+    grad = jnp.sum(vol * ops.grad_w(pr), axis=1)
+    return c, divr, grad
+
+
+def relax_layout(
+    r: np.ndarray,
+    r_lattice: np.ndarray,
+    free: np.ndarray,
+    *,
+    dx: float,
+    h_over_dx: float,
+    iterations: int | None = None,
+    coefficient: float = COEFFICIENT,
+    beta: float = 0.97,
+    divr_surface: float = 1.5,
+) -> tuple[np.ndarray, dict]:
+    """Pack the particles ``free`` of ``r`` (m, (N, 2)) towards uniform concentration.
+
+    r_lattice: the same particles before they were jittered; free: (N,) bool, the particles
+    that may move (those on the lattice's free surface, ρ < β ρ0 and ∇·r < divr_surface there,
+    are held too). iterations ≥ 1, coefficient A in (0, 1]. Returns the packed positions and
+    a report (settings, spread of C before and after, how far the layout still is from the
+    lattice as an rms distance in dx).
+    """
+    from jisph.neighbours import NeighbourSearch
+
+    iterations = ITERATIONS if iterations is None else iterations
+    if iterations < 1:
+        raise ValueError(f"iterations = {iterations} must be >= 1")
+    if not 0.0 < coefficient <= 1.0:
+        raise ValueError(f"coefficient = {coefficient} is outside the allowed range (0, 1]")
+    r = np.asarray(r, float)
+    r_lattice = np.asarray(r_lattice, float)
+    free = np.asarray(free, bool)
+    h = h_over_dx * dx
+    vol = dx * dx / kernel.lattice_sum(h_over_dx)
+    lo = np.minimum(r.min(axis=0), r_lattice.min(axis=0)) - dx
+    hi = np.maximum(r.max(axis=0), r_lattice.max(axis=0)) + dx
+    search = NeighbourSearch(cutoff=2 * h, skin=0.5 * h, lower=tuple(lo), upper=tuple(hi))
+    rl = jnp.asarray(r_lattice)
+    nb_l = search.allocate(rl)
+    c_l, divr_l, grad_l = _concentration(rl, nb_l.idx, vol, h)
+    on_surface = np.asarray((c_l < beta) & (divr_l < divr_surface))
+    move = jnp.asarray(free & ~(on_surface & HOLD_SURFACE))
+    inner = jnp.asarray(free & ~on_surface)  # where the spread of C is measured
+    on_surf = jnp.asarray(on_surface)
+    gl = np.asarray(grad_l)
+    normal = jnp.asarray(gl / np.maximum(np.linalg.norm(gl, axis=1, keepdims=True), 1e-30))
+    cap = 0.1 * dx
+
+    def spread(c):
+        mean = jnp.sum(jnp.where(inner, c, 0.0)) / jnp.sum(inner)
+        return jnp.sqrt(jnp.sum(jnp.where(inner, (c - mean) ** 2, 0.0)) / jnp.sum(inner))
+
+    def body(carry, it):
+        x, nb, best, best_spread, best_it = carry
+        nb = search.update(x, nb)
+        c, _, grad = _concentration(x, nb.idx, vol, h)
+        s = spread(c)  # of the iterate x, before this move
+        better = s < best_spread
+        best = jnp.where(better, x, best)
+        best_it = jnp.where(better, it, best_it)
+        best_spread = jnp.minimum(s, best_spread)
+        d = -coefficient * h * h * (grad - grad_l)
+        # on the free surface only along it (Lind et al. 2012): no normal drift
+        d = jnp.where(on_surf[:, None], d - jnp.sum(d * normal, axis=1, keepdims=True) * normal, d)
+        n = jnp.linalg.norm(d, axis=1, keepdims=True)
+        d = jnp.where(n > cap, d * cap / jnp.maximum(n, 1e-30), d)
+        return (jnp.where(move[:, None], x + d, x), nb, best, best_spread, best_it), None
+
+    @jax.jit
+    def run(x, nb):
+        init = (x, nb, x, jnp.asarray(jnp.inf, x.dtype), jnp.asarray(0))
+        (_, nb, best, best_spread, best_it), _ = jax.lax.scan(
+            body, init, jnp.arange(iterations + 1)
+        )
+        return best, best_spread, best_it, nb.did_buffer_overflow
+
+    x = jnp.asarray(r)
+    nb = search.allocate(x, extra_capacity=8)
+    c0, _, _ = _concentration(x, nb.idx, vol, h)
+    best, best_spread, best_it, overflow = run(x, nb)
+    if bool(overflow):
+        raise RuntimeError("packing: the neighbour list overflowed; lower the coefficient")
+    best_spread, best_it = float(best_spread), int(best_it)
+    out = np.asarray(best)
+    mv = np.asarray(move)
+    report = {
+        "method": "Fickian packing of the jittered lattice",
+        "iterations": iterations,
+        "coefficient": coefficient,
+        "kept_iteration": best_it,
+        "concentration_std_before": float(spread(c0)),
+        "concentration_std_after": best_spread,
+        "rms_offset_from_lattice_dx_before": float(
+            np.sqrt(np.mean(np.sum((r[mv] - r_lattice[mv]) ** 2, axis=1))) / dx
+        ),
+        "rms_offset_from_lattice_dx_after": float(
+            np.sqrt(np.mean(np.sum((out[mv] - r_lattice[mv]) ** 2, axis=1))) / dx
+        ),
+    }
+    return out, report

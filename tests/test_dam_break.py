@@ -1,0 +1,97 @@
+"""Dam break (docs/method.md §9.4): the scene, its extent probes and the experiments' fronts."""
+
+import math
+
+import numpy as np
+import pytest
+
+import jisph
+from jisph.scenes import SCENES
+from jisph.scenes import dam_break as db
+from jisph.state import Kind
+
+A = 0.146
+
+
+def test_scene_geometry_and_probes():
+    scene = SCENES["dam-break"](model=jisph.MODEL1, dx=A / 16)
+    assert scene.name == "dam-break"
+    assert scene.count(Kind.FLUID) == 16 * 32  # a wide, 2a high
+    fluid = scene.r[scene.kind == Kind.FLUID]
+    assert fluid[:, 0].max() == pytest.approx(A) and fluid[:, 1].max() == pytest.approx(2 * A)
+    walls = scene.r[scene.kind == Kind.WALL]
+    assert walls[:, 0].min() == pytest.approx(0.0) and walls[:, 0].max() == pytest.approx(4 * A)
+    assert {p.name for p in scene.probes} == {"front", "height"}
+    assert scene.config["a"] == A and scene.config["width"] == pytest.approx(4 * A)
+    assert db.time_scale(A) == pytest.approx(math.sqrt(A / (2 * 9.81)))
+
+
+def test_bad_input_names_the_parameter():
+    with pytest.raises(ValueError, match="a = "):
+        db.build(model=jisph.MODEL1, a=-0.1)
+    with pytest.raises(ValueError, match="too coarse"):
+        db.build(model=jisph.MODEL1, dx=A / 4)
+
+
+def test_experimental_fronts():
+    data = db.front_data()
+    assert set(data) == {"martin_moyce", "koshizuka_oka"}
+    for t, z in data.values():
+        assert np.all(np.diff(t) > 0) and np.all(np.diff(z) >= 0)
+        assert z[0] >= 1.0 and t[-1] > 2.5
+    # the two experiments agree to ~5 % at T = 2 (Z ≈ 2.3)
+    z_mm, z_ko = (np.interp(2.0, *data[k]) for k in ("martin_moyce", "koshizuka_oka"))
+    assert z_mm == pytest.approx(z_ko, rel=0.08)
+
+
+def test_extent_probes_follow_the_fluid():
+    model = jisph.MODEL1
+    scene = db.build(model=model, dx=A / 16)
+    res = jisph.Simulation(scene, model).run(5 * db.time_scale(A) * 0.01, progress=False,
+                                             chunk_steps=10)
+    r = np.asarray(res.state.particles.r)
+    fluid = scene.kind == Kind.FLUID
+    dx = scene.physics.dx
+    near_floor = fluid & (r[:, 1] < 2 * dx)
+    near_wall = fluid & (r[:, 0] < 2 * dx)
+    assert res.probes["front"][-1] == pytest.approx(r[near_floor, 0].max())
+    assert res.probes["height"][-1] == pytest.approx(r[near_wall, 1].max())
+    assert res.probes["front"][-1] >= A  # the column has started to spread
+
+
+@pytest.fixture(scope="module")
+def collapse():
+    """MODEL1 at dx = a/20 (800 fluid particles) to T = 3."""
+    model = jisph.MODEL1
+    scene = db.build(model=model, dx=A / 20)
+    res = jisph.Simulation(scene, model).run(3.0 * db.time_scale(A), progress=False,
+                                             chunk_steps=100)
+    return scene, res
+
+
+def test_the_walls_hold_the_collapse(collapse):
+    """No particle goes through a wall (the run would stop with WallCrossingError). Before the
+    contact-line walls and the fluid-gradient continuation on dry walls, a surface particle
+    sliding down the left wall went through it at t ≈ 0.11 s (docs/method.md §6.2); at a/40 one
+    still does at t ≈ 0.13 s (README, Known problems). One droplet, ejected at ~5 m/s, flies
+    over the right wall by T = 3 (measured: 1 of 800 outside the tank, at x = 4.09 a,
+    y = 3.14 a, above the wall top 3a)."""
+    scene, res = collapse
+    assert res.time[-1] == pytest.approx(3.0 * db.time_scale(A))
+    r = np.asarray(res.state.particles.r)[scene.kind == Kind.FLUID]
+    inside = (r[:, 0] > 0) & (r[:, 0] < 4 * A) & (r[:, 1] > 0)
+    assert np.sum(~inside) <= 2
+    assert np.all(r[~inside, 1] > 3 * A)  # over the wall top, not through a wall
+    assert res.cg_failures == 0
+
+
+def test_surge_front_against_the_experiments(collapse):
+    """Front Z(T) against Koshizuka & Oka over T ≤ 3: mean relative error 11.6 % (max 22 %),
+    against Martin & Moyce 17.3 %: the free-slip front runs ahead of both experiments."""
+    _, res = collapse
+    t, z = res.time / db.time_scale(A), res.probes["front"] / A
+    t_ko, z_ko = db.front_data()["koshizuka_oka"]
+    sel = t_ko <= t[-1]
+    err = np.abs(np.interp(t_ko[sel], t, z) - z_ko[sel]) / z_ko[sel]
+    assert err.mean() < 0.15
+    assert 3.0 < z[-1] < 4.5  # the front has run most of the tank, not splashed out of it
