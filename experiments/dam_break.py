@@ -71,7 +71,7 @@ def run_model(name: str, lod: int, t_end: float, a: float, overrides: dict, out:
     for src in ("martin_moyce", "koshizuka_oka"):
         row[f"front_err_{src}"] = front_error(T, Z, *data[src])
     for tt in (2.0, 3.0):
-        row[f"Z_at_T{tt:g}"] = float(np.interp(tt, T, Z)) if T[-1] >= tt else math.nan
+        row[f"Z_at_T{tt:g}"] = float(np.interp(tt, T, Z)) if T[-1] >= tt - 0.01 else math.nan
     with open(out / f"front_{name}.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["T", "Z"])
@@ -141,6 +141,7 @@ def main(argv=None) -> int:
     figure(rows, out / "dam_break.png")
     for r in rows:
         (out / f"run_{r['model']}.h5").unlink(missing_ok=True)
+        (out / f"run_{r['model']}.xdmf").unlink(missing_ok=True)
     write_manifest(out, lod=args.lod, T_end=args.T, a=args.a, overrides=overrides,
                    runtime_s=round(time.perf_counter() - t0, 1), dtype="float64")
     return 0

@@ -1,4 +1,4 @@
-"""Speed against accuracy (issue 6 item 1): every model × resolution × dtype on two scenes.
+"""Speed against accuracy: every model × resolution × dtype on two scenes.
 
 For each run: wall time per simulated second, steps/s and particle-steps/s (compile excluded:
 each configuration is run twice and the second run is timed), mean CG iterations per step, and

@@ -143,7 +143,7 @@ class Model:
             raise ValueError(
                 f"surface_mirror = True needs laplacian = 'hl' (got {self.laplacian!r})"
             )
-        if self.ds and self.courant > 1.0 - self.alpha_ds:
+        if self.ds and self.courant > 1.0 - self.alpha_ds + 1e-12:  # C_u = 1 − α_ds is allowed
             # SPEC §4: ordinary motion must not trigger DS.
             raise ValueError(
                 f"courant = {self.courant} must be <= 1 - alpha_ds = {1 - self.alpha_ds:.3g} "

@@ -1,4 +1,4 @@
-"""Neighbour lists on ``jax_md.partition`` in a free-space domain (SPEC §4, issue 2 item 4).
+"""Neighbour lists on ``jax_md.partition`` in a free-space domain (SPEC §4).
 
 The list is built once on the host with spare capacity and a skin; inside jit it is only
 ``update``-d, which rebuilds (with the same capacity) when some particle has moved more than

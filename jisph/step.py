@@ -262,7 +262,7 @@ def make_step(
         pack_pairs = len(kind) >= PACK_MIN_PARTICLES
 
     def support_pairs(r, nbrs):
-        """Pairs inside 2h, packed (issue 6: the slots set every pair sum's cost). A row with
+        """Pairs inside 2h, packed (the slots set every pair sum's cost). A row with
         more than the packed slots flags the list as overflowed, so the driver reallocates it
         larger, which also enlarges the packing, and redoes the chunk."""
         if not pack_pairs:

@@ -73,9 +73,9 @@ def test_the_walls_hold_the_collapse(collapse):
     """No particle goes through a wall (the run would stop with WallCrossingError). Before the
     contact-line walls and the fluid-gradient continuation on dry walls, a surface particle
     sliding down the left wall went through it at t ≈ 0.11 s (docs/method.md §6.2); at a/40 one
-    still does at t ≈ 0.13 s (README, Known problems). One droplet, ejected at ~5 m/s, flies
-    over the right wall by T = 3 (measured: 1 of 800 outside the tank, at x = 4.09 a,
-    y = 3.14 a, above the wall top 3a)."""
+    still does at t ≈ 0.13 s (README, Known problems). The surge reaches the right wall at
+    T ≈ 2.9 and one particle of its run-up jet passes over the wall top by T = 3 (measured: 1
+    of 800 outside the tank, at x = 4.09 a, y = 3.14 a; the wall top is at 3a)."""
     scene, res = collapse
     assert res.time[-1] == pytest.approx(3.0 * db.time_scale(A))
     r = np.asarray(res.state.particles.r)[scene.kind == Kind.FLUID]

@@ -49,6 +49,7 @@ def test_courant_half_stays_bounded():
 def test_courant_half_with_ds_is_refused():
     with pytest.raises(ValueError, match=r"courant = 0\.5 must be <= 1 - alpha_ds"):
         M3.replace(courant=0.5)
+    assert M3.replace(alpha_ds=0.9, courant=0.1).courant == 0.1  # the bound itself is allowed
 
 
 def test_irregularity_03_without_ds_stays_bounded():

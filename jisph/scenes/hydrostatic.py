@@ -1,4 +1,4 @@
-"""Hydrostatic tank: water at rest under constant gravity (issue 2 item 8).
+"""Hydrostatic tank: water at rest under constant gravity.
 
 Exact solution u ≡ 0, p = ρ0 g (H − y) with y measured from the tank bottom (the wall line).
 """

@@ -1,7 +1,7 @@
 """Fickian particle shifting (Lind et al. 2012), a light regulariser of particle order.
 
 Not part of the paper's method: an optional transform (Model.shifting) used to study the
-free-surface and wall instabilities of MODEL1/MODEL2 (issue 3 item 6).
+free-surface and wall instabilities of MODEL1/MODEL2.
 """
 
 from __future__ import annotations
