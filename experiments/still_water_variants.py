@@ -1,4 +1,5 @@
-"""Time-domain check of candidate cures for the still-water instability (README, stability).
+"""Time-domain check of candidate cures for the still-water instability (docs/validation.md,
+stability).
 
 Hydrostatic tank 0.3 m × 0.1 m at dx = 1 cm (479 particles), float64, 0.6 s (about 15 s per
 variant here). Prints the maximum fluid speed per 0.1 s window, the bottom-wall mean and RMSE, and

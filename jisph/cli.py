@@ -38,7 +38,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--model", default=None, help="MODEL1..MODEL4 (default MODEL1)")
     r.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="override a model field (repeatable), e.g. --set nu_num=2e-3 --set "
-                        "density_relaxation=0.01 (README: quiet still water)")
+                        "density_relaxation=0.01 (docs/validation.md: quiet still water)")
     r.add_argument("--dx", type=float, default=None, help="particle spacing [m]")
     r.add_argument("--t-end", type=float, default=None, help="simulated end time [s] (default 2.0)")
     r.add_argument("--dtype", default=None, choices=["float32", "float64"],

@@ -86,14 +86,15 @@ class Model:
         corrector and DS, in [0, 100]; 0 (default, the paper's method) switches it off.
     nu_num: numerical viscosity [m²/s] added to the scene's kinematic viscosity, in [0, 0.1];
         0 (default, the paper's method) adds none. It damps the still-water instability
-        (README, *Quiet still water*): ≈ 2e-3 at dx = 5 mm; the growth rate scales as
+        (docs/validation.md, *Quiet still water*): ≈ 2e-3 at dx = 5 mm; the growth rate scales as
         sqrt(g/dx) and the damping as ν/dx², so the value needed scales as dx^1.5.
     density_relaxation: γ of the PPE source −γ e/Δt² that relaxes density errors at rest,
         where ECS vanishes, in [0, 1]; 0 (default) adds none.
     surface_mirror: complete the supports cut by the free surface with mirror particles that
-        carry p = −p_i (README, *Mirror-consistent surface*): the PPE row of a particle next to
-        the surface gets 2·a_missing on its diagonal, and its gradient uses the full-lattice
-        L with volumes m/ρ0. Off by default (not the paper's method); ``hl`` Laplacian only.
+        carry p = −p_i (docs/validation.md, *Mirror-consistent surface*): the PPE row of a
+        particle next to the surface gets 2·a_missing on its diagonal, and its gradient uses the
+        full-lattice L with volumes m/ρ0. Off by default (not the paper's method); ``hl``
+        Laplacian only.
     """
 
     name: str = "custom"

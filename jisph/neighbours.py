@@ -16,7 +16,7 @@ import numpy as np
 from jax import Array
 from jax_md import partition, space
 
-#: Dense was faster than Sparse for every kernel sum measured here (see README, Performance).
+#: Dense was faster than Sparse for every kernel sum measured here (see docs/performance.md).
 DEFAULT_FORMAT = "dense"
 
 

@@ -7,7 +7,8 @@ with the fluid, as fluid, through the predictor, the PPE and the corrector; the 
 the total of the corrector's pressure forces on its particles, F = −Σ_b m_b ⟨∇p/ρ⟩_b, and
 Newton's law with its own mass, and its particles are put back on the rigid motion. The PPE sees
 the body as fluid of density ρ0, so for ρ_b ≠ ρ0 the pressure around it is that of a body that
-moves like water for one step; the comparison of the two couplings is in README (*Rigid body*).
+moves like water for one step; the comparison of the two couplings is in docs/validation.md
+(*Rigid body*).
 
 "force": A body is a moving wall: its outer
 particle layer takes part in the PPE like a wall particle, its inner layers are dummies that

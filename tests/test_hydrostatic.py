@@ -1,5 +1,5 @@
 """Hydrostatic tank, coarse (0.3 m × 0.1 m, dx = 1 cm, 0.15 s). The full-size 2 s runs are in
-README."""
+README.md and docs/validation.md."""
 
 import numpy as np
 import pytest

@@ -138,10 +138,12 @@ def test_equilibrium_within_1mm_over_2s_in_quiet_water():
     """The SPEC §9.3 criterion itself: drift < 1 mm over 2 s, at dx = a/4.
 
     With the paper's scheme the fluid's own still-water instability moves the body 6.9 mm by
-    2 s (README), which says nothing about the coupling. With the fluid kept quiet (numerical
-    viscosity nu_num = 0.015 m²/s at this dx, dx^1.5 scaling from 2–3e-3 at 5 mm, and density
-    relaxation 0.01; tests/test_still_water.py) the body stays put: measured max |y| = 0.46 mm.
-    The same viscosity over-damps the heave decay (README), so it is not used for the decay.
+    2 s (docs/validation.md), which says nothing about the coupling. With the fluid kept quiet
+    (numerical viscosity nu_num = 0.015 m²/s at this dx, dx^1.5 scaling from 2–3e-3 at 5 mm, and
+    density relaxation 0.01; tests/test_still_water.py) the body stays put: measured max
+    |y| = 0.46 mm.
+    The same viscosity over-damps the heave decay (docs/validation.md), so it is not used for the
+    decay.
     """
     quiet = jisph.MODEL1.replace(nu_num=0.015, density_relaxation=0.01)
     scene, res = _run(COARSE, 0.0, (False, True, False), 2.0, model=quiet)

@@ -34,7 +34,7 @@ def _params():
             marks = ()
             if model == "MODEL2":
                 marks = pytest.mark.xfail(strict=True, reason="GC without DS goes unstable "
-                                          "(paper: not measurable); see README, MODEL2")
+                                          "(paper: not measurable); see docs/validation.md, MODEL2")
             yield pytest.param(model, case, marks=marks, id=f"{model}-{case}")
 
 

@@ -1,4 +1,4 @@
-"""Quiet still water over 2 s (README *Quiet still water*), coarse.
+"""Quiet still water over 2 s (docs/validation.md, *Quiet still water*), coarse.
 
 The paper's scheme (MODEL1 as is) is linearly unstable in still water: its speeds pass the bound of
 1 % of sqrt(gH) within ~0.3 s (experiments/stability_modes.py). Two additions, both off in the
@@ -70,7 +70,8 @@ def test_quiet_still_water_has_a_steady_free_surface(quiet):
 
 
 @pytest.mark.xfail(strict=True, reason="the paper's scheme is unstable in still water "
-                   "(README, Stability analysis): speeds pass 1 % of sqrt(gH) within ~0.3 s")
+                   "(docs/validation.md, Stability analysis): speeds pass 1 % of sqrt(gH) "
+                   "within ~0.3 s")
 def test_paper_scheme_meets_the_speed_bound_over_half_a_second():
     _, res = _run(jisph.MODEL1, "float64", 0.5)
     assert res.info["max_speed"].max() < 0.01 * SQRT_GH
