@@ -397,7 +397,8 @@ def make_step(
             # the fluid's pressure gradient at r*: p^n for the PPE's Dirichlet values (lagged),
             # p^{n+1} for the corrector; V = m/ρ0 and L from every neighbour
             vol0 = pn.m / rho0
-            l_cont, _ = gc_renormalisation(ops.correction_matrix(pr, vol0), model.det_min)
+            m_cont = ops.correction_matrix(pr, vol0)
+            l_cont, _ = gc_renormalisation(m_cont, model.det_min)
 
             def fluid_gradient(p_):
                 return ops.difference_gradient(pr, p_, vol0, l_cont)
@@ -414,10 +415,12 @@ def make_step(
         # truncated at the outer layer and would inflate p_j/ρ_j²)
         gc = model.gradient == "gc"
         rho_g = jnp.where(solved, rho_s, rho0)
-        if model.surface_mirror or (gc and model.gc_density == "rho0"):
+        const_rho = model.surface_mirror or (gc and model.gc_density == "rho0")
+        if const_rho:
             rho_g = jnp.full_like(rho_s, rho0)
         vol = pn.m / rho_g
-        mmat = ops.correction_matrix(pr, vol)
+        # with V = m/ρ0 the walls' continuation has already summed this M
+        mmat = m_cont if (const_rho and has_walls) else ops.correction_matrix(pr, vol)
         lmat, det = renormalise(mmat)
         if model.surface_mirror:  # the mirror completes the support: the full-lattice L
             c_full = (pn.m / rho0) * lat_m
