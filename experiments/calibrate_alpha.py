@@ -1,6 +1,6 @@
 """Calibrate α_ds on one oscillating-gravity case against theory; evaluate on all four.
 
-SPEC §10 / issue 5: fit α_ds with Adam (jisph.calibrate) so that the bottom-centre wall
+docs/method.md §10 /: fit α_ds with Adam (jisph.calibrate) so that the bottom-centre wall
 pressure of the training case matches the hydrostatic theory p = ρ0 g_d(t) H over the training
 window, then run every case (CASE1–4) forward at the start and at the fitted α_ds and report
 the RMSE against theory of both. MODEL3 (DS, standard gradient) by default.

@@ -1,4 +1,4 @@
-"""Floating-cylinder heave decay (issue 4, SPEC §9.3): the 4 models against linear theory.
+"""Floating-cylinder heave decay (docs/method.md §9.3): the 4 models against linear theory.
 
 Full mode: tank 1.5 m × 0.4 m, dx = a/10 (20 particles across the diameter), t_end = 2.5 s.
 --quick: the same tank at dx = a/4 (8 across), t_end = 1.2 s (three extrema), ~6 min on 2 CPU
@@ -11,7 +11,7 @@ the runtime.
     python experiments/floating_cylinder.py --quick --out experiments/out/floating
 --equilibrium: instead, the body released at rest at the equilibrium (y0 = 0) to t_end
 (default 2 s): max |y| overall and per 0.25 s window, and the max fluid speed per window (the
-SPEC §9.3 drift criterion, < 1 mm over 2 s).
+docs/method.md §9.3 drift criterion, < 1 mm over 2 s).
 """
 
 from __future__ import annotations

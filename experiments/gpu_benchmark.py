@@ -1,4 +1,4 @@
-"""GPU benchmark (issue 6 item 6): particle-steps/s at N = 1e5 and 1e6 in float32.
+"""GPU benchmark: particle-steps/s at N = 1e5 and 1e6 in float32.
 
 Needs a CUDA build of jaxlib (e.g. `pip install -U "jax[cuda12]==0.10.1"`) and a GPU; refuses
 with a clear message otherwise. Runs experiments/scaling.py with those sizes:

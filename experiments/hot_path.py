@@ -1,4 +1,4 @@
-"""Measured gains of the hot-path choices (issue 6 item 4), each against its alternative.
+"""Measured gains of the hot-path choices, each against its alternative.
 
 Scene: hydrostatic tank 0.4 m × 0.1 m at dx = 5 mm (~1 700 particles), MODEL1, float32, 0.05 s
 (200 steps), best of 3 timed runs after a compile run. Variants:

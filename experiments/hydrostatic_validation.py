@@ -1,4 +1,4 @@
-"""Full-size hydrostatic validation (issue 2 item 8): 1.0 m × 0.1 m tank, dx = H/20, 2 s.
+"""Full-size hydrostatic validation: 1.0 m × 0.1 m tank, dx = H/20, 2 s.
 
 Prints (and writes as JSON) the probe means, RMSE and max errors against ρ0 g (H − y), the max
 speed (also per 0.25 s window), whether every fluid particle stayed in the tank, CG iterations

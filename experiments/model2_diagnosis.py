@@ -1,4 +1,4 @@
-"""Why MODEL2 (GC without DS) goes unstable, and whether a safeguard cures it (issue 3 item 6).
+"""Why MODEL2 (GC without DS) goes unstable, and whether a safeguard cures it.
 
 Runs the oscillating-gravity CASE3 tank with MODEL1, MODEL2 (GC, L = I below det M = 0.3),
 MODEL2 with the blended safeguard, MODEL2 with light Fickian shifting (A = 2, 10), and MODEL4,

@@ -1,4 +1,4 @@
-"""Dense vs Sparse jax-md neighbour lists for jisph's pair sums (issue 2 item 4).
+"""Dense vs Sparse jax-md neighbour lists for jisph's pair sums.
 
 Times the summation density (one kernel sum) and a list update without rebuild, per format,
 on a jittered lattice at h = 1.3 dx, float64, this machine's CPU. Writes CSV.

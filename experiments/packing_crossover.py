@@ -1,4 +1,4 @@
-"""Where packing the in-support pairs starts to pay (issue 6 item 4; sets PACK_MIN_PARTICLES).
+"""Where packing the in-support pairs starts to pay (; sets PACK_MIN_PARTICLES).
 
 MODEL1 hydrostatic tank at dx = 5 mm, widened to reach N, float32: the same scene with
 ``pack_pairs=True`` and ``False``, timed in interleaved runs (best of 5 after a compile run,

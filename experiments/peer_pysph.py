@@ -1,4 +1,4 @@
-"""A peer side by side (issue 6 item 3): PySPH's SISPH and jisph on one hydrostatic tank.
+"""A peer side by side: PySPH's SISPH and jisph on one hydrostatic tank.
 
 Both codes get the same particles: jisph's hydrostatic scene (0.4 m × 0.1 m water, dx = 5 mm,
 walls on three sides: the wall line plus 2 dummy layers) is built once and its fluid and wall

@@ -1,4 +1,4 @@
-"""Where a step's time goes (issue 6 item 4, the profile behind the hot-path choices).
+"""Where a step's time goes (the profile behind the hot-path choices).
 
 Times the phases of one MODEL1 step separately, each jitted on the same state: the neighbour
 update, the pair geometry + kernel values, the summation density, the PPE assembly (Laplacian

@@ -1,4 +1,4 @@
-"""Scaling with particle count (issue 6 item 2): particle-steps/s, CG iterations per step and
+"""Scaling with particle count: particle-steps/s, CG iterations per step and
 memory per particle against N, with fitted power-law exponents.
 
 Scene: the hydrostatic tank, depth 0.1 m, dx = H/20 and the width chosen (≥ 0.1 m) so that the

@@ -1,4 +1,4 @@
-"""Speed against accuracy (issue 6 item 1); also ``jisph bench``.
+"""Speed against accuracy; also ``jisph bench``.
 
 Full grid: 4 models × H/dx (L/dx) ∈ {10, 20, 40} × float32/float64 on oscillating-gravity CASE3
 (1.0 m tank, 0.2 s) and the square patch (tω = 1). Not run on the 2-core CPU here (estimated

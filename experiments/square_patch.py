@@ -1,4 +1,4 @@
-"""Rotating square patch (SPEC §9.2, §11): all four models against the reference p_c(t).
+"""Rotating square patch (docs/method.md §9.2, §11): all four models against the reference p_c(t).
 
 For every model and resolution L/dx the patch runs to tω = 2 (accuracy window) and on to
 tω = 4 (stability). Outputs in ``--out`` (default experiments/out/square_patch):

@@ -67,7 +67,7 @@ def linearise(model: jisph.Model, *, width: float, depth: float, dx: float, dt_f
         return pack(step(s, nb, model.params)[0].particles)
 
     jac = np.asarray(jax.jit(jax.jacfwd(one_step))(pack(p0)))
-    dt = float(step.time_step(p0, st.t))
+    dt = float(step(st, nb, model.params)[2].dt)
     lam, vec = np.linalg.eig(jac)
     order = np.argsort(-np.abs(lam))
     r = np.asarray(p0.r)[np.asarray(fi)]

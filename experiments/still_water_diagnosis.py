@@ -1,4 +1,4 @@
-"""Where still water goes wrong, and what the quiet and mirror options change (issue 2; README
+"""Where still water goes wrong, and what the quiet and mirror options change (; README
 *Quiet still water*, *Mirror-consistent surface*).
 
 Hydrostatic tank 0.3 m × 0.1 m at dx = H/10 = 1 cm (479 particles), float64. Three parts:

@@ -1,4 +1,4 @@
-"""Reproduce the paper's Table 1 (SPEC §9.1): 4 models × 4 cases of oscillating gravity.
+"""Reproduce the paper's Table 1 (docs/method.md §9.1): 4 models × 4 cases of oscillating gravity.
 
 Full run (the paper's setting): dx = 5 mm, t ≤ 1.0 s — 16 runs of 4 000 steps, 4 739 particles.
     python experiments/table1.py --out experiments/out/table1

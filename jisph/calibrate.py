@@ -1,4 +1,5 @@
-"""Calibrating model parameters (α_ds first) with optax against a probe history (SPEC §10).
+"""Calibrating model parameters (α_ds first) with optax against a probe history (docs/method.md
+§10).
 
 The loss is the mean squared error [Pa²] of one probe's pressure history against a target
 history over a window of a fixed-step run (:func:`jisph.grad.make_probe_loss`). Its gradient
@@ -289,7 +290,7 @@ def add_parser(sub) -> None:
         "calibrate",
         help="fit alpha_ds (Adam through the solver) to a probe's theory or a twin run",
         description="Fit alpha_ds so that a probe's pressure history matches the scene's "
-                    "theory (default) or a twin run at --twin ALPHA (SPEC §10). Writes "
+                    "theory (default) or a twin run at --twin ALPHA (docs/method.md §10). Writes "
                     "loss.csv, result.json and calibration.png to --out.",
     )
     c.add_argument("scene", help="scene name, e.g. oscillating-gravity")

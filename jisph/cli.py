@@ -65,7 +65,7 @@ def _parser() -> argparse.ArgumentParser:
                     help="directory of the frames (default <run>_frames beside the run file)")
     pl.add_argument("--gif", action="store_true",
                     help="also write <run>.gif, an animation of the same frames")
-    rp = sub.add_parser("reproduce", help="reproduce a paper result: table1 (SPEC §9.1)")
+    rp = sub.add_parser("reproduce", help="reproduce a paper result: table1 (docs/method.md §9.1)")
     rp.add_argument("what", choices=["table1"])
     rp.add_argument("--dx", type=float, default=0.005, help="spacing [m] (default 0.005)")
     rp.add_argument("--t-end", type=float, default=1.0, help="end time [s] (default 1.0)")

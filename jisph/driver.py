@@ -24,9 +24,10 @@ from jisph.kernel import lattice_sum
 from jisph.model import MODEL1, Model
 from jisph.neighbours import DomainError, NeighbourSearch, default_skin
 from jisph.ppe import free_surface
+from jisph.rollout import build_step, rollout
 from jisph.scenes.builder import Scene
+from jisph.stages import finished
 from jisph.state import Kind, Particles, SimState, StepInfo
-from jisph.step import make_step
 
 DTYPES = ("float32", "float64")
 
@@ -189,19 +190,8 @@ class Simulation:
         )
 
     def make_step(self, t_end: float | None = None):
-        s = self.scene
-        return make_step(
-            model=self.model,
-            physics=s.physics,
-            search=self.search,
-            kind=s.kind,
-            wall_of=s.wall_of,
-            probes=s.probes,
-            t_end=t_end,
-            dtype=self.dtype,
-            body=s.body,
-            pack_pairs=self.pack_pairs,
-        )
+        """The pure step of this simulation (jisph.rollout.build_step), recording every probe."""
+        return build_step(self, t_end=t_end)
 
     def chunk_fn(self, t_end: float, n_steps: int):
         """Jitted ``(state, nbrs, params) -> (state, nbrs, infos, probes)`` over n_steps."""
@@ -210,15 +200,7 @@ class Simulation:
             step = self.make_step(t_end)
 
             def chunk(state, nbrs, params):
-                def body(carry, _):
-                    st, nb = carry
-                    st, nb, info, pv = step(st, nb, params)
-                    return (st, nb), (info, pv)
-
-                (state, nbrs), (infos, pvals) = jax.lax.scan(
-                    body, (state, nbrs), None, length=n_steps
-                )
-                return state, nbrs, infos, pvals
+                return rollout(step, state, nbrs, params, n_steps, checkpoint_every=0)
 
             self._chunks[key] = jax.jit(chunk)
         return self._chunks[key]
@@ -338,7 +320,7 @@ class Simulation:
                     writer=writer,
                 )
                 mark(force=True)
-            while float(state.t) < t_end * (1 - 8 * float(jnp.finfo(self.dtype).eps)):
+            while not finished(float(state.t), t_end, self.dtype):
                 chunk = self.chunk_fn(t_end, chunk_steps)
                 new_state, new_nbrs, infos, pvals = chunk(state, nbrs, params)
                 if bool(new_nbrs.did_buffer_overflow):
@@ -422,6 +404,8 @@ class Simulation:
                     )
                 if ckpt is not None:
                     mark()
+                if not np.any(active):  # the step no longer advances: t is at t_end
+                    break
             if writer is not None:
                 last = writer.f["snapshots/step"]
                 if last.shape[0] == 0 or int(last[-1]) != int(state.step):

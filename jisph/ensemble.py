@@ -1,6 +1,6 @@
 """Ensembles: a batch of layouts through one compiled, vmapped step, sharded over devices.
 
-SPEC §10: the members are the same scene with different irregular layouts (seeds); they
+docs/method.md §10: the members are the same scene with different irregular layouts (seeds); they
 share everything static (particle count and kinds, walls, probes, physics), so one step,
 compiled once, advances all of them: ``vmap`` over the member axis of the state and of the
 neighbour lists.
@@ -57,9 +57,11 @@ from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from jisph.driver import RunResult, Simulation, SimulationError
-from jisph.grad import LossAux, ProbeLoss, build_step, rollout, step_times
+from jisph.grad import LossAux, ProbeLoss, step_times
 from jisph.model import MODEL1, Model, ModelParams
+from jisph.rollout import build_step, rollout
 from jisph.scenes.builder import Scene
+from jisph.stages import finished
 from jisph.state import SimState, StepInfo
 
 AXIS = "batch"  # mesh axis the members are split over
@@ -234,11 +236,11 @@ class Ensemble:
         """Each member's own list, built from the template inside jit (batched over B)."""
         stale = template.set(reference_position=jnp.full_like(template.reference_position,
                                                                jnp.inf))
-        return jax.vmap(lambda r: stale.update(self.search._shift(r)))(r_batch)
+        return jax.vmap(lambda r: stale.update(self.search.shift(r)))(r_batch)
 
     def _neighbour_update(self, r, nbrs):
         """Rebuild-or-not decided once for the batch (a pmax over the vmapped axis)."""
-        shifted = self.search._shift(r)
+        shifted = self.search.shift(r)
         d2 = jnp.max(jnp.sum((shifted - nbrs.reference_position) ** 2, axis=-1))
         need = lax.pmax((d2 > self._threshold_sq).astype(jnp.int32), MEMBER) > 0
         return lax.cond(need, lambda nb: nb.update(shifted), lambda nb: nb, nbrs)
@@ -252,13 +254,7 @@ class Ensemble:
         step = build_step(self.sim, t_end=t_end, neighbour_update=self._neighbour_update)
 
         def member_chunk(state, nbrs, params):
-            def body(carry, _):
-                st, nb = carry
-                st, nb, info, pv = step(st, nb, params)
-                return (st, nb), (info, pv)
-
-            (state, nbrs), (infos, pvals) = lax.scan(body, (state, nbrs), None, length=n_steps)
-            return state, nbrs, infos, pvals
+            return rollout(step, state, nbrs, params, n_steps, checkpoint_every=0)
 
         batched = jax.vmap(member_chunk, in_axes=(0, 0, None), axis_name=MEMBER)
         if self.mesh is not None:
@@ -428,7 +424,7 @@ class Ensemble:
         t0 = _time.perf_counter()
         while True:
             t_host = np.asarray(self._fetch(state.t))[:b_real]
-            if np.all(t_host >= t_end * (1 - 1e-12)):
+            if np.all(finished(t_host, t_end, self.dtype)):
                 break
             cap = (template.max_occupancy, template.cell_list_capacity)
             chunk = self._chunk_fn(t_end, chunk_steps, cap)
@@ -464,6 +460,8 @@ class Ensemble:
                                      for k_ in StepInfo._fields})
                 steps += len(sel)
             state, nbrs = new_state, new_nbrs
+            if not np.any(infos.dt[:b_real] > 0):  # no member advances: all are at t_end
+                break
         wall = _time.perf_counter() - t0
         self.nbrs = nbrs
         final = self._fetch(state)

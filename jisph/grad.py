@@ -1,4 +1,5 @@
-"""Differentiable rollouts: ``lax.scan`` with rematerialisation, probe losses, FD checks (SPEC §10).
+"""Differentiable rollouts: ``lax.scan`` with rematerialisation, probe losses, FD checks
+(docs/method.md §10).
 
 A rollout scans the pure step of :func:`jisph.step.make_step` over a fixed number of steps.
 Reverse-mode AD through a plain scan stores every intermediate of every step (pair arrays,
@@ -37,9 +38,9 @@ import numpy as np
 from jax import Array
 
 from jisph.model import ModelParams
+from jisph.rollout import build_step, rollout
 from jisph.scenes.builder import Scene
 from jisph.state import SimState
-from jisph.step import make_step
 
 __all__ = [
     "LossAux",
@@ -76,100 +77,6 @@ def translate_scene(scene: Scene, offset: tuple[float, float]) -> Scene:
         probes=probes,
         config={**scene.config, "translated_by": [float(v) for v in off]},
     )
-
-
-def build_step(
-    sim,
-    *,
-    probes: tuple[str, ...] | None = None,
-    t_end: float | None = None,
-    neighbour_update: Callable | None = None,
-) -> Callable:
-    """The pure step of a :class:`~jisph.driver.Simulation`, recording only ``probes``.
-
-    probes: names of the scene probes to record, in this order (None: all, as
-    ``sim.make_step``). A loss on one probe should record only that one: the others cost
-    work in every step (a kernel-interpolated probe is a P × N sum) and their derivatives
-    are computed even when unused. t_end, neighbour_update: see :func:`jisph.step.make_step`.
-    """
-    s = sim.scene
-    chosen = s.probes
-    if probes is not None:
-        by_name = {p.name: p for p in s.probes}
-        missing = [n for n in probes if n not in by_name]
-        if missing:
-            raise ValueError(f"probe(s) {missing} not in the scene's probes {list(by_name)}")
-        chosen = tuple(by_name[n] for n in probes)
-    return make_step(
-        model=sim.model, physics=s.physics, search=sim.search, kind=s.kind,
-        wall_of=s.wall_of, probes=chosen, t_end=t_end, dtype=sim.dtype,
-        neighbour_update=neighbour_update, body=s.body,
-    )
-
-
-def _scan_steps(step: Callable, state, nbrs, params, n: int, remat: bool):
-    def body(carry, _):
-        st, nb = carry
-        st, nb, info, pv = step(st, nb, params)
-        return (st, nb), (info, pv)
-
-    if remat:
-        body = jax.checkpoint(body, prevent_cse=False)
-    (state, nbrs), (infos, pvals) = jax.lax.scan(body, (state, nbrs), None, length=n)
-    return state, nbrs, infos, pvals
-
-
-def rollout(
-    step: Callable,
-    state: SimState,
-    nbrs,
-    params: ModelParams,
-    n_steps: int,
-    *,
-    checkpoint_every: int = 1,
-):
-    """Advance ``n_steps`` with ``step``; returns ``(state, nbrs, infos, probe_values)``.
-
-    infos: :class:`~jisph.state.StepInfo` with a leading (n_steps,) axis; probe_values:
-    (n_steps, n_probes) pressures [Pa] after each step.
-
-    checkpoint_every: 0 — no rematerialisation (reverse mode stores every intermediate of
-    every step; fastest, most memory); 1 — each step is a :func:`jax.checkpoint` (the
-    backward pass stores one carry per step and recomputes that step); k > 1 — blocks of k
-    steps, each block a checkpoint around an inner scan (stores n/k carries plus, while one
-    block is being differentiated, k carries of that block; k ≈ √n minimises the total).
-    The forward values are identical in all three modes.
-    """
-    n_steps = int(n_steps)
-    k = int(checkpoint_every)
-    if n_steps < 1:
-        raise ValueError(f"n_steps = {n_steps} must be >= 1")
-    if k < 0:
-        raise ValueError(f"checkpoint_every = {k} must be >= 0")
-    if k <= 1:
-        return _scan_steps(step, state, nbrs, params, n_steps, remat=k == 1)
-
-    n_blocks, rest = divmod(n_steps, k)
-
-    def block(carry, _):
-        st, nb = carry
-        st, nb, infos, pvals = _scan_steps(step, st, nb, params, k, remat=True)
-        return (st, nb), (infos, pvals)
-
-    block = jax.checkpoint(block, prevent_cse=False)
-    parts = []
-    if n_blocks:
-        (state, nbrs), (infos, pvals) = jax.lax.scan(
-            block, (state, nbrs), None, length=n_blocks
-        )
-        flat = jax.tree_util.tree_map(lambda a: a.reshape((n_blocks * k,) + a.shape[2:]),
-                                      (infos, pvals))
-        parts.append(flat)
-    if rest:
-        state, nbrs, infos, pvals = _scan_steps(step, state, nbrs, params, rest, remat=True)
-        parts.append((infos, pvals))
-    infos, pvals = jax.tree_util.tree_map(lambda *a: jnp.concatenate(a), *parts)
-    return state, nbrs, infos, pvals
 
 
 def step_times(dt: float, n_steps: int, t0: float = 0.0) -> np.ndarray:
@@ -291,7 +198,7 @@ def with_particle_probes(scene: Scene, indices, prefix: str = "p") -> tuple[Scen
     point) averages out the pair-by-pair switching of DS and makes the loss in α_ds far
     smoother; see tests/test_calibrate.py.
     """
-    from jisph.step import Probe
+    from jisph.physics import Probe
 
     idx = [int(i) for i in np.asarray(indices).ravel()]
     new = tuple(Probe(name=f"{prefix}{i}", index=i) for i in idx)

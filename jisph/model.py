@@ -1,7 +1,8 @@
-"""Models as data: which transforms a step composes, and their parameters (SPEC §1, §5–8).
+"""Models as data: which transforms a step composes, and their parameters (docs/method.md §1, §5–8).
 
 A :class:`Model` is a frozen, validated description. Its float parameters are exposed as a
-pytree (:class:`ModelParams`) so they can be traced and differentiated (SPEC §10); everything
+pytree (:class:`ModelParams`) so they can be traced and differentiated (docs/method.md §10);
+everything
 else is static and selects code at trace time.
 """
 
@@ -20,14 +21,15 @@ GC_SAFEGUARDS = ("identity", "blend")
 WALL_ROWS = ("lumped", "plain")
 GC_DENSITIES = ("rho0", "summation", "oger")
 WALL_CONTACTS = ("continued", "solved")
+WALL_FLUXES = ("body_force", "all")
 
 
 class ModelParams(NamedTuple):
     """Traced (differentiable) model parameters."""
 
-    alpha_ds: Array | float  # DS radius factor, SPEC §8 (dimensionless)
-    kappa: Array | float  # HL Laplacian factor, SPEC §5.3 (dimensionless)
-    beta: Array | float  # free-surface density threshold, SPEC §6.1 (dimensionless)
+    alpha_ds: Array | float  # DS radius factor, docs/method.md §8 (dimensionless)
+    kappa: Array | float  # HL Laplacian factor, docs/method.md §5.3 (dimensionless)
+    beta: Array | float  # free-surface density threshold, docs/method.md §6.1 (dimensionless)
 
 
 def _check_range(name: str, value: float, lo: float, hi: float, *, lo_open=False, hi_open=False):
@@ -48,17 +50,18 @@ def _check_choice(name: str, value: str, allowed: tuple[str, ...]):
 class Model:
     """A scheme: CISPH-HS-HL-ECS plus optional GC gradient and DS stabiliser.
 
-    gradient: ``"cisph"`` (symmetric corrected, SPEC §5.4) or ``"gc"`` (Oger, SPEC §7).
+    gradient: ``"cisph"`` (symmetric corrected, docs/method.md §5.4) or ``"gc"`` (Oger,
+    docs/method.md §7).
     gc_density: the density in the GC gradient: ``"rho0"`` (default: the constant-density
         difference form, exact for linear p on any layout), ``"summation"`` (eq. 1 read with
         the summation density) or ``"oger"`` (Oger's (1/ρ_i) Σ V_j (p_j − p_i) L_i∇W), see
         :mod:`jisph.transforms.gc`.
-    ds: apply the Dynamic Stabilizer after the corrector (SPEC §8).
+    ds: apply the Dynamic Stabilizer after the corrector (docs/method.md §8).
     alpha_ds: DS radius d_ij = alpha_ds (d_i + d_j)/2, in (0, 1).
     ds_direction: reference direction ê_ij, ``"pre_corrector"`` (default) or ``"velocity"``.
-    laplacian: PPE Laplacian variant (SPEC §5.3); kappa its factor for ``"hl"`` (None: the
+    laplacian: PPE Laplacian variant (docs/method.md §5.3); kappa its factor for ``"hl"`` (None: the
         lattice-consistent value, kernel.consistent_kappa(h_over_dx) = 0.4727 at h = 1.3dx).
-    beta: free surface where ρ* < beta·ρ0 (SPEC §6.1), in (0, 1).
+    beta: free surface where ρ* < beta·ρ0 (docs/method.md §6.1), in (0, 1).
     surface_divr: also require ∇·r < surface_divr (in (0, 2]; default 1.5; None: the density
         test alone). ∇·r is 2 in a full support, ≈ 1.85 one row under a flat surface and
         ≈ 1.24 on it, and it moves much less than ρ when particles are displaced: with the
@@ -67,20 +70,28 @@ class Model:
     h_over_dx: smoothing length over spacing, in [1, 2]; default 1.4 (docs/method.md §3: at
         1.3 a square lattice under pressure is unstable to a shear of alternate rows with the
         CISPH gradient, at 1.5 the GC models lose accuracy).
-    det_min: L_i falls back to I where det M_i < det_min (SPEC §5.4), in [0, 2); 0.3 by
+    det_min: L_i falls back to I where det M_i < det_min (docs/method.md §5.4), in [0, 2); 0.3 by
         default. A value above every det M (≈ 0.97 in the bulk at h = 1.4 dx, a few % more
         where the fluid is compressed), e.g. 1.5, switches the correction off: the plain
         symmetric SPH gradient, which conserves momentum exactly.
     gc_safeguard: how GC treats near-singular M_i: ``"identity"`` (L = I) or ``"blend"``
         (L blended towards I as det M_i falls, see transforms.gc).
-    ecs: include the error-compensating source (SPEC §5.2).
+    ecs: include the error-compensating source (docs/method.md §5.2).
     wall_rows: ``"lumped"`` (dummies slaved to their wall particle inside the PPE, their rows
         added to the wall's; default) or ``"plain"`` (dummy columns dropped), see ppe.System.
     wall_contact: a wall particle with a free-surface fluid particle in its support:
         ``"continued"`` (default: not solved for, it takes the pressure continued from the
         fluid, so a receding film is never held by tension; docs/method.md §6.2) or
         ``"solved"`` (an unknown like the rest of the wall; quieter in still water).
-    courant: C_u in Δt = C_u dx / max|u| (SPEC §4), in (0, 1].
+    wall_flux: with lumped wall rows, which part of a fluid–boundary pair term of the HS source
+        the wall row carries: ``"body_force"`` (default: the part Δt·b of u* that the body force
+        adds, so that the hydrostatic field stays the exact solution; the rest of the relative
+        velocity is shared by both rows like any pair term) or ``"all"`` (the whole pair term,
+        twice, in the wall row and none in the fluid row). With ``"all"`` the fluid next to a wall
+        is blind to its own motion along and towards the wall, and a 2dx zigzag of the wall
+        pressures grows under a free surface (dam break at a/40: ±300 Pa by 30 ms, a particle
+        through the wall at 0.13 s; still water: 5× the pressure noise), docs/method.md §6.2.
+    courant: C_u in Δt = C_u dx / max|u| (docs/method.md §4), in (0, 1].
     clamp_negative: clamp negative pressure to 0 after the solve (off by default).
     shifting: Fickian particle-shifting coefficient A (Lind et al. 2012) applied after the
         corrector and DS, in [0, 100]; 0 (default, the paper's method) switches it off.
@@ -119,6 +130,7 @@ class Model:
     surface_mirror: bool = False
     gc_density: str = "rho0"
     wall_contact: str = "continued"
+    wall_flux: str = "body_force"
 
     def __post_init__(self):
         _check_choice("gradient", self.gradient, GRADIENTS)
@@ -128,6 +140,7 @@ class Model:
         _check_choice("wall_rows", self.wall_rows, WALL_ROWS)
         _check_choice("gc_density", self.gc_density, GC_DENSITIES)
         _check_choice("wall_contact", self.wall_contact, WALL_CONTACTS)
+        _check_choice("wall_flux", self.wall_flux, WALL_FLUXES)
         _check_range("alpha_ds", self.alpha_ds, 0.0, 1.0, lo_open=True, hi_open=True)
         if self.kappa is not None:
             _check_range("kappa", self.kappa, 0.0, 2.0, lo_open=True)
@@ -145,7 +158,7 @@ class Model:
                 f"surface_mirror = True needs laplacian = 'hl' (got {self.laplacian!r})"
             )
         if self.ds and self.courant > 1.0 - self.alpha_ds + 1e-12:  # C_u = 1 − α_ds is allowed
-            # SPEC §4: ordinary motion must not trigger DS.
+            # docs/method.md §4: ordinary motion must not trigger DS.
             raise ValueError(
                 f"courant = {self.courant} must be <= 1 - alpha_ds = {1 - self.alpha_ds:.3g} "
                 "when DS is on"

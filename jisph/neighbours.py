@@ -1,4 +1,4 @@
-"""Neighbour lists on ``jax_md.partition`` in a free-space domain (SPEC §4).
+"""Neighbour lists on ``jax_md.partition`` in a free-space domain (docs/method.md §4).
 
 The list is built once on the host with spare capacity and a skin; inside jit it is only
 ``update``-d, which rebuilds (with the same capacity) when some particle has moved more than
@@ -8,20 +8,12 @@ half the skin. An overflow inside jit raises nothing, so the driver checks
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
 from jax_md import partition, space
-
-#: Dense was faster than Sparse for every kernel sum measured here (see docs/performance.md).
-DEFAULT_FORMAT = "dense"
-
-
-class NeighbourOverflow(RuntimeError):
-    """The neighbour or cell buffer overflowed inside a jitted chunk."""
 
 
 class DomainError(RuntimeError):
@@ -36,6 +28,8 @@ class NeighbourSearch:
     lower/upper: corners of the region particles may occupy [m]; the search box adds one
     cutoff + skin of margin on every side and is widened to at least 3 cells per axis,
     so jax-md never falls back to all-pairs. capacity_multiplier: spare neighbour slots.
+    The lists are jax-md's Dense format, (N, K) indices padded with N: it was faster than
+    Sparse for every pair sum measured (docs/performance.md).
     """
 
     cutoff: float
@@ -43,7 +37,6 @@ class NeighbourSearch:
     lower: tuple[float, float]
     upper: tuple[float, float]
     capacity_multiplier: float = 1.3
-    format: str = DEFAULT_FORMAT
     origin: np.ndarray = field(init=False, repr=False, compare=False)
     box: np.ndarray = field(init=False, repr=False, compare=False)
     fns: partition.NeighborListFns = field(init=False, repr=False, compare=False)
@@ -53,8 +46,6 @@ class NeighbourSearch:
             raise ValueError(f"cutoff = {self.cutoff} must be > 0")
         if self.skin < 0:
             raise ValueError(f"skin = {self.skin} must be >= 0")
-        if self.format not in ("dense", "sparse"):
-            raise ValueError(f"format = {self.format!r} is not one of dense, sparse")
         lo = np.asarray(self.lower, dtype=np.float64)
         hi = np.asarray(self.upper, dtype=np.float64)
         if np.any(hi <= lo):
@@ -66,11 +57,6 @@ class NeighbourSearch:
         box = np.maximum(box, 3.2 * reach)
         centre = 0.5 * (lo + hi)
         origin = centre - 0.5 * box
-        fmt = (
-            partition.NeighborListFormat.Dense
-            if self.format == "dense"
-            else partition.NeighborListFormat.Sparse
-        )
         displacement, _ = space.free()
         fns = partition.neighbor_list(
             displacement,
@@ -78,23 +64,24 @@ class NeighbourSearch:
             r_cutoff=self.cutoff,
             dr_threshold=self.skin,
             capacity_multiplier=self.capacity_multiplier,
-            format=fmt,
+            format=partition.NeighborListFormat.Dense,
         )
         object.__setattr__(self, "origin", origin)
         object.__setattr__(self, "box", box)
         object.__setattr__(self, "fns", fns)
 
-    def _shift(self, r: Array) -> Array:
+    def shift(self, r: Array) -> Array:
+        """Positions in the search box's frame (what jax-md's lists are built on)."""
         return r - jnp.asarray(self.origin, dtype=r.dtype)
 
     def allocate(self, r: Array, extra_capacity: int = 0) -> partition.NeighborList:
         """Build a list on the host (not jittable). Raises DomainError if r is outside the box."""
         self.check_inside(np.asarray(r))
-        return self.fns.allocate(self._shift(r), extra_capacity=extra_capacity)
+        return self.fns.allocate(self.shift(r), extra_capacity=extra_capacity)
 
     def update(self, r: Array, nbrs: partition.NeighborList) -> partition.NeighborList:
         """Jittable update; rebuilds only when something moved more than skin/2."""
-        return nbrs.update(self._shift(r))
+        return nbrs.update(self.shift(r))
 
     def check_inside(self, r: np.ndarray, *, where: str = "") -> None:
         lo = self.origin
@@ -110,26 +97,11 @@ class NeighbourSearch:
             )
 
     @staticmethod
-    def overflowed(nbrs: partition.NeighborList) -> bool:
-        return bool(nbrs.did_buffer_overflow)
-
-    @staticmethod
     def capacity(nbrs: partition.NeighborList) -> int:
         return int(nbrs.idx.shape[-1])
-
-
-def dense_to_pairs(nbrs: partition.NeighborList, n: int) -> Array:
-    """The (N, K) neighbour index array, padded with ``n``, whatever the list format."""
-    if nbrs.format == partition.NeighborListFormat.Dense:
-        return nbrs.idx
-    raise NotImplementedError("jisph's pair sums use the Dense format")
 
 
 def default_skin(h: float) -> float:
     """Skin [m]: 0.5h lets particles move 0.25h between rebuilds."""
     return 0.5 * h
 
-
-def cells_per_axis(search: NeighbourSearch) -> tuple[int, ...]:
-    reach = search.cutoff + search.skin
-    return tuple(int(math.floor(b / reach)) for b in search.box)

@@ -1,4 +1,4 @@
-"""SPH pair sums on a Dense neighbour index (SPEC §4–5).
+"""SPH pair sums on a Dense neighbour index (docs/method.md §4–5).
 
 Every operator takes a :class:`Pairs` record, computed once per particle configuration, so
 the kernel and its derivatives are evaluated once and reused by all sums at that
@@ -80,12 +80,12 @@ def grad_w(pr: Pairs) -> Array:
 
 
 def summation_density(pr: Pairs, m: Array, h: float) -> Array:
-    """ρ_i = Σ_j m_j W_ij including the self term [kg/m³] (SPEC §4 step 0)."""
+    """ρ_i = Σ_j m_j W_ij including the self term [kg/m³] (docs/method.md §4 step 0)."""
     return m * kernel.w0(h) + jnp.sum(gather(m, pr.j) * pr.w, axis=1)
 
 
 def density_rate(pr: Pairs, u: Array, m: Array, pair_weight: Array | None = None) -> Array:
-    """Dρ_i/Dt = Σ_j m_j u_ij·∇_iW_ij [kg/(m³ s)] (SPEC §5.1); equals −ρ∇·u.
+    """Dρ_i/Dt = Σ_j m_j u_ij·∇_iW_ij [kg/(m³ s)] (docs/method.md §5.1); equals −ρ∇·u.
 
     pair_weight: optional (N, K) factor on each pair term (used to move boundary-pair terms
     from fluid rows to wall rows, see step.py).
@@ -98,12 +98,12 @@ def density_rate(pr: Pairs, u: Array, m: Array, pair_weight: Array | None = None
 
 
 def hs_source(drho_dt: Array, rho0: float, dt: Array) -> Array:
-    """Higher-order source S^HS = −(Dρ/Dt)*/(ρ0 Δt) [1/s²] (SPEC §5.1)."""
+    """Higher-order source S^HS = −(Dρ/Dt)*/(ρ0 Δt) [1/s²] (docs/method.md §5.1)."""
     return -drho_dt / (rho0 * dt)
 
 
 def ecs_source(e: Array, d: Array, dt: Array) -> Array:
-    """Error-compensating source S^ECS = −(|e|D + |D|e)/Δt [1/s²] (SPEC §5.2).
+    """Error-compensating source S^ECS = −(|e|D + |D|e)/Δt [1/s²] (docs/method.md §5.2).
 
     e = (ρ^n − ρ0)/ρ0 and D = (Dρ/Dt)^n/ρ0 [1/s], both at level n.
     """
@@ -118,7 +118,7 @@ def density_relaxation_source(e: Array, gamma: float, dt: Array) -> Array:
 
 
 def correction_matrix(pr: Pairs, volume: Array) -> Array:
-    """M_i = Σ_j V_j ∇_iW_ij ⊗ (r_j − r_i), (N, 2, 2); ≈ +I in the bulk (SPEC §5.4)."""
+    """M_i = Σ_j V_j ∇_iW_ij ⊗ (r_j − r_i), (N, 2, 2); ≈ +I in the bulk (docs/method.md §5.4)."""
     vj = gather(volume, pr.j) * pr.f  # V_j F_ij; the valid mask is inside f
     return -jnp.einsum("nk,nka,nkb->nab", vj, pr.rij, pr.rij)
 
@@ -135,14 +135,25 @@ def inv2(m: Array, det: Array) -> Array:
     return inv / det[..., None, None]
 
 
-def renormalisation(m: Array, det_min: float) -> tuple[Array, Array]:
-    """L_i = M_i⁻¹, or I where det M_i < det_min (SPEC §5.4 safeguard). Returns (L, det M)."""
+def renormalisation(
+    m: Array, det_min: float, safeguard: str = "identity"
+) -> tuple[Array, Array]:
+    """L_i from M_i with the near-singular safeguard (docs/method.md §5.4). Returns (L, det M).
+
+    ``identity``: L = M⁻¹ where det M ≥ det_min, else I.
+    ``blend``: L = M⁻¹ for det M ≥ 2·det_min, I below det_min, and a linear blend between, so
+    L does not jump when a particle crosses the threshold.
+    """
     det = det2(m)
-    ok = det >= det_min
-    safe_det = jnp.where(ok, det, 1.0)
     eye = jnp.broadcast_to(jnp.eye(2, dtype=m.dtype), m.shape)
-    lmat = jnp.where(ok[:, None, None], inv2(m, safe_det), eye)
-    return lmat, det
+    ok = det >= det_min
+    inv = inv2(m, jnp.where(ok, det, 1.0))
+    if safeguard == "identity":
+        return jnp.where(ok[:, None, None], inv, eye), det
+    if safeguard == "blend":
+        s = jnp.clip((det - det_min) / det_min, 0.0, 1.0)[:, None, None]
+        return jnp.where(ok[:, None, None], s * inv + (1 - s) * eye, eye), det
+    raise ValueError(f"gc_safeguard = {safeguard!r} is not one of identity, blend")
 
 
 def corrected_grad_w(pr: Pairs, lmat: Array) -> Array:
@@ -172,7 +183,7 @@ def difference_gradient(pr: Pairs, phi: Array, volume: Array, lmat: Array) -> Ar
 def laplacian_weights(
     pr: Pairs, variant: str, *, m: Array, rho: Array, rho0: float, kappa, h: float
 ) -> Array:
-    """Pair weights a_ij with ⟨∇·(∇φ/ρ)⟩_i = Σ_j a_ij (φ_j − φ_i) (SPEC §5.3).
+    """Pair weights a_ij with ⟨∇·(∇φ/ρ)⟩_i = Σ_j a_ij (φ_j − φ_i) (docs/method.md §5.3).
 
     ``hl``: (κ/ρ0) V_j (W'' − W'/r); ``hl_kernel``: (1/ρ0) V_j (W'' + W'/r);
     ``shao_lo``: −8 m_j/(ρ_i+ρ_j)² F r²/(r² + η²), η² = 0.01h². V_j = m_j/ρ0, so all are
@@ -198,7 +209,8 @@ def apply_weights(a: Array, j: Array, phi: Array) -> Array:
 
 
 def viscous_acceleration(pr: Pairs, u: Array, rho: Array, m: Array, nu: float, h: float) -> Array:
-    """Morris viscosity ⟨ν∇²u⟩_i = Σ_j m_j 4ν/(ρ_i+ρ_j) (r_ij·∇W)/(r²+η²) u_ij [m/s²] (SPEC §4)."""
+    """Morris viscosity ⟨ν∇²u⟩_i = Σ_j m_j 4ν/(ρ_i+ρ_j) (r_ij·∇W)/(r²+η²) u_ij [m/s²]
+    (docs/method.md §4)."""
     rhoj = gather(rho, pr.j)
     rhoij = jnp.where(pr.valid, rho[:, None] + rhoj, 1.0)
     r2 = pr.r**2

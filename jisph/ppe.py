@@ -1,4 +1,5 @@
-"""The pressure Poisson equation: free surface, wall rows and a matrix-free PCG (SPEC §5.5, §6).
+"""The pressure Poisson equation: free surface, wall rows and a matrix-free PCG (docs/method.md
+§5.5, §6).
 
 Unknowns are fluid and wall particles that are not on the free surface. Surface particles
 are Dirichlet p = 0 and drop out of interior rows; dummies are not part of the system and get
@@ -27,7 +28,7 @@ class SolveInfo(NamedTuple):
 
 
 def free_surface(rho: Array, kind: Array, beta, rho0: float) -> Array:
-    """Surface flag ρ*_i < β ρ0 for PPE particles (fluid, wall, body) (SPEC §6.1)."""
+    """Surface flag ρ*_i < β ρ0 for PPE particles (fluid, wall, body) (docs/method.md §6.1)."""
     return (rho < beta * rho0) & in_ppe(kind)
 
 
@@ -43,7 +44,8 @@ class System(NamedTuple):
     unknown: rows solved for (fluid and wall particles off the free surface);
     group: each dummy's wall particle (itself for every other particle); dummy: dummy flag.
 
-    With ``lump`` the dummies are slaved to their wall particle, p_d = p_w + c_d (the SPEC §6.2
+    With ``lump`` the dummies are slaved to their wall particle, p_d = p_w + c_d (the
+    docs/method.md §6.2
     extrapolation), and their rows are added to the wall's row: K_red = Pᵀ K P. This keeps K
     symmetric and makes the wall rows carry the whole boundary flux; without it the dummy
     columns are dropped (a truncated, Neumann-like wall row).
@@ -161,7 +163,8 @@ def solve(sys: System, source: Array, offset: Array, x0: Array, *, tol: float, m
 
 
 def dummy_offset(r: Array, dummy: Array, group: Array, accel: Array, rho0: float) -> Array:
-    """c_d = ρ0 (b − a_w)·(r_d − r_w) for dummies, 0 elsewhere (SPEC §6.2); accel = b − a_w."""
+    """c_d = ρ0 (b − a_w)·(r_d − r_w) for dummies, 0 elsewhere (docs/method.md §6.2); accel = b −
+    a_w."""
     return jnp.where(dummy, rho0 * ((r - r[group]) @ accel), 0.0)
 
 

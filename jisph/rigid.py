@@ -1,6 +1,7 @@
-"""Rigid bodies made of particles, coupled to the fluid (SPEC §9.3).
+"""Rigid bodies made of particles, coupled to the fluid (docs/method.md §9.3).
 
-Coupling [CHOICE, SPEC §9.3], ``BodySpec.coupling``: **"force"** (default) or **"passive"**.
+Coupling [CHOICE, docs/method.md §9.3], ``BodySpec.coupling``: **"force"** (default) or
+**"passive"**.
 
 "passive" (the passively moving solid of Koshizuka et al. 1998): every body particle is solved
 with the fluid, as fluid, through the predictor, the PPE and the corrector; the body then takes
@@ -12,7 +13,8 @@ moves like water for one step; the comparison of the two couplings is in docs/va
 
 "force": A body is a moving wall: its outer
 particle layer takes part in the PPE like a wall particle, its inner layers are dummies that
-carry the SPEC §6.2 extrapolation p_d = p_w + ρ0 (b − a_w)·(r_d − r_w), so the fluid sees a full
+carry the docs/method.md §6.2 extrapolation p_d = p_w + ρ0 (b − a_w)·(r_d − r_w), so the fluid sees
+a full
 kernel support. After the PPE, the pressure force of the fluid on the body,
 
     F = −Σ_{b ∈ body} Σ_{j ∈ fluid} m_b m_j (p_b/ρ0² + p_j/ρ_j²) ∇_b W_bj ,
@@ -140,7 +142,8 @@ def point_acceleration(body: RigidBody) -> Array:
 
 
 def predict(body: RigidBody, dt: Array) -> RigidBody:
-    """The body moved with its level-n velocity over dt (the predictor's r*, SPEC §4 step 2)."""
+    """The body moved with its level-n velocity over dt (the predictor's r*, docs/method.md §4 step
+    2)."""
     return body._replace(
         centre=body.centre + dt * body.velocity, theta=body.theta + dt * body.omega
     )
@@ -157,7 +160,8 @@ def reaction_force(
     r: Array,
     centre: Array,
 ) -> tuple[Array, Array]:
-    """Force [N/m] (2,) and torque [N m/m] of the fluid's pressure on the body (SPEC §9.3).
+    """Force [N/m] (2,) and torque [N m/m] of the fluid's pressure on the body (docs/method.md
+    §9.3).
 
     The corrector gives fluid particle i the acceleration −Σ_j c_ij L_i∇_iW_ij, whichever
     gradient the model uses (coef: the (N, K) pair coefficients c_ij; gw: L_i∇_iW_ij, (N, K, 2)).

@@ -1,4 +1,4 @@
-"""Particle state as a pytree, and the particle kinds (SPEC §2)."""
+"""Particle state as a pytree, and the particle kinds (docs/method.md §2)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The paper's Table 1 (SPEC §9.1): bottom-pressure RMSE of MODEL1–4 in CASE1–4.
+"""The paper's Table 1 (docs/method.md §9.1): bottom-pressure RMSE of MODEL1–4 in CASE1–4.
 
 Used by ``experiments/table1.py`` and ``jisph reproduce table1``.
 """

@@ -1,4 +1,4 @@
-"""jisph bench (issue 6 item 1): the speed–accuracy grid writes its CSV and plot.
+"""jisph bench: the speed–accuracy grid writes its CSV and plot.
 
 Also the regression test for a float32 hang: t_end = 0.005 s is not reachable by float32 sums of
 Δt, and the driver used to loop forever one ulp short of it.

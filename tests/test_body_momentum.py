@@ -1,4 +1,4 @@
-"""A body feels what the fluid feels: fluid + body momentum over a step (SPEC §9.3)."""
+"""A body feels what the fluid feels: fluid + body momentum over a step (docs/method.md §9.3)."""
 
 import jax
 import jax.numpy as jnp

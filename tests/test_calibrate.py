@@ -1,4 +1,4 @@
-"""Calibration of α_ds with optax (issue 5, SPEC §10): a twin experiment and the CLI.
+"""Calibration of α_ds with optax (docs/method.md §10): a twin experiment and the CLI.
 
 Twin: the oscillating-gravity tank, CASE4, 0.2 m × 0.05 m at dx = 1 cm (224 particles),
 MODEL3, fixed dt = 0.5 ms, float64; target = the same runs at α_ds = 0.85; start 0.6;

@@ -1,4 +1,5 @@
-"""Calibration against the square patch's reference centre pressure (issue 5 item 2, SPEC §10).
+"""Calibration against the square patch's reference centre pressure (docs/method.md
+§10).
 
 Scene: rotating square patch, L/dx = 12, MODEL4, fixed Δt = 2 ms, float64, 8 steps. Target: the
 reference curve p_c(t) shipped with jisph (scene.theory["center"]) at the kernel-interpolated

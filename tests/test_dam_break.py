@@ -95,3 +95,29 @@ def test_surge_front_against_the_experiments(collapse):
     err = np.abs(np.interp(t_ko[sel], t, z) - z_ko[sel]) / z_ko[sel]
     assert err.mean() < 0.15
     assert 3.0 < z[-1] < 4.5  # the front has run most of the tank, not splashed out of it
+
+
+def _left_wall_zigzag(model, lod=20, t_end=0.05):
+    """Largest 2dx zigzag (a quarter of the second difference) of the left-wall pressures
+    above mid-column height [Pa] after t_end [s], and the closest fluid particle to the wall
+    [dx]."""
+    scene = db.build(model=model, dx=A / lod)
+    res = jisph.Simulation(scene, model).run(t_end, progress=False, chunk_steps=50)
+    p = np.asarray(res.state.particles.p)
+    r = np.asarray(res.state.particles.r)
+    wall = np.flatnonzero((scene.kind == Kind.WALL) & (np.abs(scene.r[:, 0]) < 1e-9)
+                          & (scene.r[:, 1] > 1.3 * A))
+    z = p[wall[np.argsort(scene.r[wall, 1])]]
+    fluid = scene.kind == Kind.FLUID
+    return np.max(np.abs(z[2:] - 2 * z[1:-1] + z[:-2])) / 4, r[fluid, 0].min() / (A / lod)
+
+
+@pytest.mark.slow
+def test_the_wall_row_carries_only_the_body_force_flux():
+    """With the whole fluid–wall flux in the wall rows, the wall pressures under the falling
+    column's surface zigzag (≈ 480 Pa at 50 ms, hydrostatic scale ρg·2a = 2 860 Pa) and the
+    fluid drifts into the wall; with the body-force part only they stay smooth (≈ 6 Pa)."""
+    smooth, gap = _left_wall_zigzag(jisph.MODEL1)
+    assert smooth < 30.0 and gap > 0.98
+    zigzag, _ = _left_wall_zigzag(jisph.get_model("MODEL1", wall_flux="all"))
+    assert zigzag > 200.0

@@ -1,4 +1,4 @@
-"""Driver: bad input, NaN guard, neighbour overflow recovery, CLI (issue 2 items 4, 9, 10)."""
+"""Driver: bad input, NaN guard, neighbour overflow recovery, CLI."""
 
 import subprocess
 import sys

@@ -1,4 +1,5 @@
-"""Ensembles (issue 5, SPEC §10): vmapped members equal single runs; sharding over devices.
+"""Ensembles (docs/method.md §10): vmapped members equal single runs; sharding over
+devices.
 
 Scene: oscillating-gravity CASE4 (irregular, ε = 0.1), 0.2 m × 0.05 m at dx = 1 cm (224
 particles), MODEL3, fixed dt = 0.5 ms, float64. Members differ only in the layout seed.

@@ -1,4 +1,4 @@
-"""Gradients through the solver (issue 5, SPEC §10): AD against central differences.
+"""Gradients through the solver (docs/method.md §10): AD against central differences.
 
 Scene: the oscillating-gravity tank, CASE4 (irregular layout, ε = 0.1), shrunk to 0.2 m × 0.05 m
 at dx = 1 cm (224 particles), MODEL3 (DS on), fixed dt = 0.5 ms, 50 steps, float64, PCG tolerance

@@ -1,8 +1,8 @@
-"""Operators against analytic values on regular and jittered lattices (SPEC §4–5).
+"""Operators against analytic values on regular and jittered lattices (docs/method.md §4–5).
 
 Tolerances. At fixed h/dx an SPH Laplacian of a quadratic has a lattice quadrature error that
 does not shrink with dx: on the regular lattice at h = 1.3dx we measure hl 4.08, hl_kernel 4.30,
-shao_lo 3.81 for ∇²(x²+y²) = 4 (SPEC §5.3 quotes 4.1 / 4.35 / 3.85). The bounds below are
+shao_lo 3.81 for ∇²(x²+y²) = 4 (docs/method.md §5.3 quotes 4.1 / 4.35 / 3.85). The bounds below are
 those values plus a margin. On a jittered lattice (ε = 0.1) the pointwise values scatter
 (std ≈ 2–4 for an exact 4: the Laplacians are not consistent on disordered particles); the
 interior mean stays within the regular-lattice bounds, and we also bound the scatter so that

@@ -1,5 +1,5 @@
 """PPE: a manufactured Poisson problem with Dirichlet and Neumann parts, the PCG solver's
-reporting, and its implicit derivative (SPEC §5.5)."""
+reporting, and its implicit derivative (docs/method.md §5.5)."""
 
 import jax
 import jax.numpy as jnp

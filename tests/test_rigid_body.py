@@ -61,7 +61,7 @@ def test_scene_registered_and_built():
     assert {p.name for p in scene.probes} >= {"heave", "heave_velocity", "force_y"}
     # the body's cells: mass ρ_b × lattice-disc area, within the Gauss-circle error of πa²/2·ρ0
     assert scene.body.mass == pytest.approx(500.0 * math.pi * A * A, rel=0.05)
-    # the scene's default tank is the one SPEC §9.3 asks for
+    # the scene's default tank is the one docs/method.md §9.3 asks for
     full = floating_cylinder.build(model=jisph.MODEL1, dx=A / 4)
     assert full.config["width"] >= 1.5 - 1e-9 and full.config["depth"] >= 0.4 - 1e-9
 
@@ -135,7 +135,7 @@ def test_equilibrium_stays_put(at_rest):
 
 
 def test_equilibrium_within_1mm_over_2s_in_quiet_water():
-    """The SPEC §9.3 criterion itself: drift < 1 mm over 2 s, at dx = a/4.
+    """The docs/method.md §9.3 criterion itself: drift < 1 mm over 2 s, at dx = a/4.
 
     With the paper's scheme the fluid's own still-water instability moves the body 6.9 mm by
     2 s (docs/validation.md), which says nothing about the coupling. With the fluid kept quiet
@@ -165,7 +165,8 @@ def test_passive_force_sums_the_corrector_forces():
 
 
 def test_coupling_choice_force_over_passive(at_rest):
-    """SPEC §9.3 leaves the coupling open: picked by this test. Both hold the weight statically
+    """docs/method.md §9.3 leaves the coupling open: picked by this test. Both hold the weight
+    statically
     (held at equilibrium, dx = a/8, 10 ms: force 86.75 / passive 88.32 N/m against 87.22; for
     ±Δ both restore 38.0–38.1 N/m against 37.97). Released at rest (dx = a/4, 0.3 s) the
     passive body, solved as fluid of density ρ0 although it is 500, kicks the fluid (0.13 m/s)

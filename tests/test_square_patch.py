@@ -1,4 +1,5 @@
-"""Rotating square patch (SPEC §9.2): scene contents, first-step centre pressure, stability.
+"""Rotating square patch (docs/method.md §9.2): scene contents, first-step centre pressure,
+stability.
 
 Coarse (L/dx = 20) so the file runs in well under a minute on 2 CPU cores.
 """

@@ -1,4 +1,4 @@
-"""Every model runs CASE1 and CASE4 of the oscillating-gravity tank to the end (issue 3 item 7).
+"""Every model runs CASE1 and CASE4 of the oscillating-gravity tank to the end.
 
 Coarse: 0.2 m × 0.1 m tank at dx = 2 cm (144 particles), t = 0 … 1.0 s (4 000 steps of T/160),
 float64. Passes: the run reaches t_end with a finite state, every PCG solve converged, and the

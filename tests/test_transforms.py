@@ -1,4 +1,4 @@
-"""GC (SPEC §7) and DS (SPEC §8) as pure transforms."""
+"""GC (docs/method.md §7) and DS (docs/method.md §8) as pure transforms."""
 
 import jax.numpy as jnp
 import numpy as np

@@ -16,9 +16,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from jisph.model import Model
+from jisph.physics import Physics, Probe
 from jisph.rigid import BodySpec
 from jisph.state import Kind
-from jisph.step import Physics, Probe
 
 G = 9.81  # m/s²
 DEFAULT_H_OVER_DX = Model().h_over_dx
@@ -126,7 +126,7 @@ class SceneBuilder:
 
     @property
     def layers(self) -> int:
-        """Boundary layers covering the support: ceil(2h/dx) (SPEC §3)."""
+        """Boundary layers covering the support: ceil(2h/dx) (docs/method.md §3)."""
         return int(math.ceil(2.0 * self.h_over_dx - 1e-9))
 
     def add_fluid(
@@ -213,7 +213,8 @@ class SceneBuilder:
         return self
 
     def add_body(self, r, *, outer, spec: BodySpec) -> SceneBuilder:
-        """A rigid body of particles at ``r`` [m] (n, 2) (SPEC §9.3). outer: (n,) bool, the
+        """A rigid body of particles at ``r`` [m] (n, 2) (docs/method.md §9.3). outer: (n,) bool,
+        the
         layer that touches the fluid (a PPE unknown, like a wall particle); the others are
         dummies slaved to their nearest outer particle. Cover the kernel support: at least
         ceil(2h/dx) layers. spec: mass, inertia, free degrees of freedom. One body per scene."""
@@ -298,7 +299,7 @@ class SceneBuilder:
     ) -> SceneBuilder:
         """Record the largest x (``"max_x"``) or y (``"max_y"``) [m] of the fluid particles
         inside ``region`` = (x_min, y_min, x_max, y_max) [m], minus ``offset``."""
-        from jisph.step import FLUID_QUANTITIES
+        from jisph.physics import FLUID_QUANTITIES
 
         if quantity not in FLUID_QUANTITIES:
             raise ValueError(

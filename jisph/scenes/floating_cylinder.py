@@ -1,4 +1,4 @@
-"""Floating cylinder heave (SPEC §9.3, paper §3.3, Fig. 3).
+"""Floating cylinder heave (docs/method.md §9.3, paper §3.3, Fig. 3).
 
 A horizontal circular cylinder (radius a, density ρ_b = ρ0/2, so it floats half-immersed) is
 released from rest with its centre y0 above the equilibrium and heaves in a tank of still water.

@@ -1,4 +1,4 @@
-"""Oscillating gravity in a still tank (paper §3.1, SPEC §9.1, Table 1).
+"""Oscillating gravity in a still tank (paper §3.1, docs/method.md §9.1, Table 1).
 
 Body force (0, −g_d(t)) with g_d = g + δ g sin(2πt/T) [exp(ψπt/T) if amplifying]. The body
 force is uniform, so u ≡ 0 and p = ρ0 g_d(t) (H − y) exactly. CASE1 amplifying × regular,

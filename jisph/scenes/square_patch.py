@@ -1,4 +1,5 @@
-"""Rotating square patch (paper §3.2, Fig. 2; SPEC §9.2): a free-surface patch in rigid rotation.
+"""Rotating square patch (paper §3.2, Fig. 2; docs/method.md §9.2): a free-surface patch in rigid
+rotation.
 
 A square of side L centred at the origin, free surface all round, no walls, no gravity,
 inviscid (ν = 0): the scene builds none of that code. Initial velocity u = ω y, v = −ω x
@@ -48,7 +49,7 @@ from jisph.model import Model
 from jisph.scenes.builder import Scene, SceneBuilder
 
 REFERENCE_FILE = "square_patch_center_pressure.csv"
-#: p_c(0) / (ρ ω² L²), the exact series value at the centre (SPEC §9.2).
+#: p_c(0) / (ρ ω² L²), the exact series value at the centre (docs/method.md §9.2).
 P_CENTER_0 = -0.147343
 #: last tω covered by the reference curve
 T_OMEGA_REFERENCE = 2.0
@@ -65,7 +66,8 @@ def pressure_series(
     rho: float = 1000.0,
     n_terms: int = 64,
 ) -> np.ndarray:
-    """Initial pressure [Pa] of the rotating square (SPEC §9.2) at x, y [m] (centred square).
+    """Initial pressure [Pa] of the rotating square (docs/method.md §9.2) at x, y [m] (centred
+    square).
 
     p = ρ Σ_{m,n odd} −32 ω² L² / (m n π⁴ (m² + n²)) sin(mπx*/L) sin(nπy*/L), x* = x + L/2,
     y* = y + L/2. n_terms odd indices per axis (64: m ≤ 127; the centre value is converged to
@@ -146,14 +148,16 @@ def build(
 
     l_over_dx: resolution L/dx (ignored when dx [m] is given); side: L [m]; omega: ω [rad/s]
     (clockwise rotation for ω > 0); rho0 [kg/m³]. placement: ``"surface"`` or ``"cell"`` (see
-    the module docstring). initial_pressure: ``"series"`` (SPEC §9.2) or ``"zero"``; it only
+    the module docstring). initial_pressure: ``"series"`` (docs/method.md §9.2) or ``"zero"``; it
+    only
     warm-starts the first PPE solve and sets the t = 0 state, the first step's pressure comes
     from the PPE either way. jitter ε: irregular layout (±ε dx per axis, seeded).
 
     t_omega_max: the longest run (in tω) the neighbour box must hold: the domain is padded
     to a square of half-width 1.1 × the ballistic tip radius at t_omega_max plus 4 dx
     (3.3 L at the default 4). dt: fixed step [s]; dt_max: cap on the adaptive step [s],
-    default C_u dx / (ω L/√2) with the model's C_u (≤ 1 − α_ds when DS is on, SPEC §4), i.e.
+    default C_u dx / (ω L/√2) with the model's C_u (≤ 1 − α_ds when DS is on, docs/method.md §4),
+    i.e.
     the adaptive step at t = 0; the adaptive step follows max|u| after that.
     """
     if placement not in PLACEMENTS:

@@ -1,4 +1,4 @@
-"""DS: the Dynamic Stabilizer, a minimal pairwise repulsion after the corrector (SPEC §8).
+"""DS: the Dynamic Stabilizer, a minimal pairwise repulsion after the corrector (docs/method.md §8).
 
 Reference density in Π_ij: the material density of each particle (ρ0 for fluid). With
 equal-mass particles this makes the split ½ and conserves linear momentum exactly; the
@@ -58,7 +58,7 @@ def dynamic_stabilizer(
     move (fluid); rho_ref: material density [kg/m³]; d0: initial spacing [m]; dt: step [s];
     cutoff: kernel support 2h [m], the pair set the active fraction is counted over;
     m: masses [kg/m], needed for the reaction on particles DS may not move.
-    Applies a_i = −Σ_j Π_ij ê_ij as u += Δt a, r += Δt² a (SPEC §8, paper eq. 3–5).
+    Applies a_i = −Σ_j Π_ij ê_ij as u += Δt a, r += Δt² a (docs/method.md §8, paper eq. 3–5).
     """
     n = r.shape[0]
     real = j < n

@@ -1,4 +1,4 @@
-"""GC: the renormalised (Oger) pressure gradient, SPEC §7 (paper eq. 1–2), docs/method.md §7.
+"""GC: the renormalised (Oger) pressure gradient (paper eq. 1–2), docs/method.md §7.
 
 Which density goes into eq. 1 decides whether the operator is exact. The default,
 ``"rho0"``, is the constant-density difference form of the MPS gradient correction the paper
@@ -22,7 +22,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jax import Array
 
-from jisph.operators import Pairs, corrected_grad_w, det2, gather, inv2
+from jisph.operators import Pairs, corrected_grad_w, gather, renormalisation
 
 #: the densities eq. 1 can be evaluated with (Model.gc_density)
 GC_DENSITIES = ("rho0", "summation", "oger")
@@ -31,22 +31,9 @@ GC_DENSITIES = ("rho0", "summation", "oger")
 def gc_renormalisation(
     m: Array, det_min: float, safeguard: str = "identity"
 ) -> tuple[Array, Array]:
-    """L_i for GC with the near-singular safeguard (SPEC §5.4, §7). Returns (L, det M).
-
-    ``identity``: L = M⁻¹ where det M ≥ det_min, else I.
-    ``blend``: L = M⁻¹ for det M ≥ 2·det_min, I below det_min, and a linear blend between, so
-    L does not jump when a particle crosses the threshold.
-    """
-    det = det2(m)
-    eye = jnp.broadcast_to(jnp.eye(2, dtype=m.dtype), m.shape)
-    ok = det >= det_min
-    inv = inv2(m, jnp.where(ok, det, 1.0))
-    if safeguard == "identity":
-        return jnp.where(ok[:, None, None], inv, eye), det
-    if safeguard == "blend":
-        s = jnp.clip((det - det_min) / det_min, 0.0, 1.0)[:, None, None]
-        return jnp.where(ok[:, None, None], s * inv + (1 - s) * eye, eye), det
-    raise ValueError(f"gc_safeguard = {safeguard!r} is not one of identity, blend")
+    """L_i for GC: :func:`jisph.operators.renormalisation` with the model's safeguard
+    (docs/method.md §7). Returns (L, det M)."""
+    return renormalisation(m, det_min, safeguard)
 
 
 def gc_pair_coefficients(

@@ -1,0 +1,153 @@
+"""Each stage of the step alone, on a small still-water tank (eager, nothing compiled)."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jisph import operators as ops
+from jisph import stages as sg
+from jisph.driver import Simulation
+from jisph.model import get_model
+from jisph.scenes import hydrostatic
+from jisph.state import Kind
+
+G = 9.81
+DEPTH = 0.1
+
+
+@pytest.fixture(scope="module")
+def tank():
+    model = get_model("MODEL1")
+    scene = hydrostatic.build(model=model, width=0.2, depth=DEPTH, dx=0.01)
+    sim = Simulation(scene, model)
+    p0 = sim.particles
+    pr = ops.make_pairs(p0.r, sim.nbrs.idx, sim.h)
+    lay = sg.make_layout(scene.kind, scene.wall_of, scene.body)
+    return dict(model=model, scene=scene, sim=sim, p0=p0, pr=pr, lay=lay)
+
+
+def test_layout_masks_follow_the_kinds(tank):
+    kind, lay = tank["scene"].kind, tank["lay"]
+    assert np.array_equal(np.asarray(lay.fluid), kind == Kind.FLUID)
+    assert np.array_equal(np.asarray(lay.dummy), kind == Kind.DUMMY)
+    assert np.array_equal(np.asarray(lay.boundary), kind != Kind.FLUID)
+    assert lay.has_walls and lay.has_dummies and not lay.has_body
+    with pytest.raises(ValueError, match="wall_of"):
+        sg.make_layout(kind, None, None)
+
+
+def test_predictor_adds_gravity_and_keeps_walls(tank):
+    p0, lay = tank["p0"], tank["lay"]
+    g = jnp.array([0.0, -G])
+    dt = 1e-3
+    u, r = sg.predictor(tank["pr"], p0, p0.rho, g, dt, nu=0.0, h=tank["sim"].h, solved=lay.solved)
+    fl = np.asarray(lay.fluid)
+    np.testing.assert_allclose(np.asarray(u)[fl], np.tile([0.0, -G * dt], (fl.sum(), 1)),
+                               atol=1e-15)
+    np.testing.assert_allclose(np.asarray(r)[fl], np.asarray(p0.r)[fl] + dt * np.asarray(u)[fl],
+                               atol=1e-15)
+    np.testing.assert_array_equal(np.asarray(r)[~fl], np.asarray(p0.r)[~fl])
+    np.testing.assert_array_equal(np.asarray(u)[~fl], 0.0)
+
+
+def test_surface_is_the_top_row_of_the_resting_lattice(tank):
+    p0, lay, model = tank["p0"], tank["lay"], tank["model"]
+    _, surface = sg.density_and_surface(tank["pr"], p0.m, lay, beta=model.beta, rho0=1000.0,
+                                        h=tank["sim"].h, surface_divr=model.surface_divr)
+    surface = np.asarray(surface)
+    r = np.asarray(p0.r)
+    fl = np.asarray(lay.fluid)
+    top = fl & (r[:, 1] > r[fl, 1].max() - 1e-9)
+    assert np.array_equal(surface & fl, top)
+
+
+def test_contact_line_walls_are_not_solved(tank):
+    p0, lay, model = tank["p0"], tank["lay"], tank["model"]
+    pr = tank["pr"]
+    _, surface = sg.density_and_surface(pr, p0.m, lay, beta=model.beta, rho0=1000.0,
+                                        h=tank["sim"].h, surface_divr=model.surface_divr)
+    cont = np.asarray(sg.ppe_unknowns(pr, surface, lay, wall_contact="continued"))
+    solved = np.asarray(sg.ppe_unknowns(pr, surface, lay, wall_contact="solved"))
+    wall = tank["scene"].kind == Kind.WALL
+    r = np.asarray(p0.r)
+    # the side walls within the support of the surface row are continued, the floor is solved
+    y_surf = r[np.asarray(surface) & np.asarray(lay.fluid), 1].max()
+    near = wall & (r[:, 1] > y_surf - 2 * tank["sim"].h)
+    assert near.any() and not cont[near].any() and solved[near & ~np.asarray(surface)].all()
+    floor = wall & (r[:, 1] < 1e-9)
+    assert cont[floor].all()
+
+
+def test_lumped_weights_put_the_wall_flux_in_the_wall_row(tank):
+    p0, lay = tank["p0"], tank["lay"]
+    pr = tank["pr"]
+    unknown = jnp.asarray(np.ones(len(p0.m), bool)) & lay.in_ppe
+    kappa = 0.45
+    pw = np.asarray(sg.lumped_pair_weights(pr, unknown, lay, laplacian="hl", kappa=kappa))
+    valid = np.asarray(pr.valid)
+    bnd = np.asarray(lay.boundary)
+    bj = np.asarray(ops.gather(lay.boundary, pr.j))
+    assert np.all(pw[valid & ~bnd[:, None] & ~bj] == 1.0)  # fluid–fluid
+    assert np.all(pw[valid & ~bnd[:, None] & bj] == 0.0)  # fluid row, boundary partner
+    assert np.allclose(pw[valid & bnd[:, None] & ~bj], 4 * kappa)  # boundary row, fluid partner
+
+
+def test_dummy_offsets_are_hydrostatic(tank):
+    p0, lay = tank["p0"], tank["lay"]
+    g = jnp.array([0.0, -G])
+    off = np.asarray(sg.dummy_offsets(p0.r, g, lay, None, rho0=1000.0))
+    r = np.asarray(p0.r)
+    w = tank["scene"].wall_of
+    d = np.asarray(lay.dummy)
+    np.testing.assert_allclose(off[d], -1000.0 * G * (r[d, 1] - r[w[d], 1]), atol=1e-9)
+    assert np.all(off[~d] == 0.0)
+
+
+def test_gc_gradient_of_the_hydrostatic_field_is_gravity(tank):
+    """GC on ρ0 is exact for linear p wherever L = M⁻¹: every fluid particle whose support is
+    full (walls and dummies carry the same field) feels exactly −g."""
+    p0, lay, pr = tank["p0"], tank["lay"], tank["pr"]
+    model = get_model("MODEL2")
+    y_top = float(np.asarray(p0.r)[np.asarray(lay.fluid), 1].max())
+    p = 1000.0 * G * (y_top - p0.r[:, 1])
+    corr = sg.pressure_gradient(pr, p, p, p0.rho, p0.m, lay, model, rho0=1000.0)
+    r = np.asarray(p0.r)
+    inner = np.asarray(lay.fluid) & (r[:, 1] < y_top - 3 * tank["sim"].h)
+    grad = np.asarray(corr.grad_p)[inner]
+    np.testing.assert_allclose(grad, np.tile([0.0, -G], (inner.sum(), 1)), atol=1e-9)
+    u, r_new = sg.corrector(p0, p0.u, corr.grad_p, 1e-3, lay.solved)
+    np.testing.assert_allclose(np.asarray(u)[inner], np.tile([0.0, G * 1e-3], (inner.sum(), 1)),
+                               atol=1e-12)
+
+
+def test_time_step_takes_the_smallest_limit():
+    u = jnp.array([[0.0, 2.0], [0.0, 0.0]])
+    fluid = jnp.array([True, False])
+    dt = sg.time_step(u, fluid, jnp.array([0.0, -G]), courant=0.1, dx=0.01, h=0.014, nu=0.0,
+                      dt_max=1.0)
+    assert float(dt) == pytest.approx(0.1 * 0.01 / 2.0)
+    dt = sg.time_step(u * 0, fluid, None, courant=0.1, dx=0.01, h=0.014, nu=1e-6, dt_max=1.0)
+    assert float(dt) == pytest.approx(min(1.0, 0.125 * 0.014**2 / 1e-6))
+
+
+@pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
+@pytest.mark.parametrize("t_end", [0.3, 1.0, 2.5, 7.0])
+def test_runs_end_on_t_end_from_a_few_ulps_short(dtype, t_end):
+    """The host loop (go on until finished, or until the step no longer advances) ends within
+    two steps from anywhere a few ulps short of t_end, in float32 as in float64, and the step
+    never advances once the loop counts the run finished."""
+    eps = float(jnp.finfo(dtype).eps)
+    dt_nominal = jnp.asarray(1e-4, dtype)
+    for k in range(0, 60):
+        t = jnp.asarray(t_end - k * eps * t_end, dtype)
+        steps = 0
+        while not bool(sg.finished(np.asarray(t), t_end, dtype)):
+            active, dt = sg.land_on_end(t, dt_nominal, t_end, dtype)
+            if not bool(active):
+                break
+            t, steps = t + dt, steps + 1
+            assert steps <= 2, (k, float(t))
+        assert abs(float(t) - t_end) <= 60 * eps * t_end
+        active, _ = sg.land_on_end(t, dt_nominal, t_end, dtype)
+        if bool(sg.finished(np.asarray(t), t_end, dtype)):
+            assert not bool(active)
