@@ -1,7 +1,6 @@
 """jisph: a differentiable, jit-compiled incompressible SPH solver (CISPH-HS-HL-ECS + GC/DS)."""
 
-__version__ = "0.1.0"
-
+from jisph._version import __version__  # noqa: E402
 from jisph.driver import RunResult, Simulation, SimulationError, WallCrossingError  # noqa: E402
 from jisph.model import MODEL1, MODEL2, MODEL3, MODEL4, PRESETS, Model, get_model  # noqa: E402
 from jisph.scenes import SCENES, Scene, SceneBuilder, get_scene  # noqa: E402

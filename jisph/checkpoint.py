@@ -16,7 +16,7 @@ carries at a chunk boundary::
 
 It is replaced atomically (written beside, then renamed), so a run killed while writing one
 keeps the previous checkpoint. Use ``Simulation.run(..., checkpoint=PATH,
-checkpoint_every=SECONDS)`` to write them and :func:`restart` (or ``Simulation.run(t_end,
+checkpoint_every=SECONDS)`` to write them and ``Simulation.restart`` (or ``Simulation.run(t_end,
 restart_from=PATH, chunk_steps=...)``) to continue.
 """
 
@@ -38,12 +38,12 @@ import jax.numpy as jnp
 import numpy as np
 from jax_md.partition import PartitionError
 
-from jisph import __version__
+from jisph._version import __version__
 from jisph.model import ModelParams
 from jisph.state import Particles, SimState
 
 if TYPE_CHECKING:
-    from jisph.driver import RunResult, Simulation
+    from jisph.driver import Simulation
     from jisph.io import PathLike, RunWriter
 
 FORMAT = "jisph-checkpoint/1"
@@ -241,7 +241,7 @@ def load_checkpoint(path: PathLike, sim: Simulation, *, chunk_steps: int | None 
         warnings.warn(
             f"chunk_steps = {chunk_steps} differs from the checkpointed run's "
             f"{int(a['chunk_steps'])} ({path}): the continuation may differ in the last bits; "
-            "jisph.checkpoint.restart() uses the checkpointed value",
+            "Simulation.restart() uses the checkpointed value",
             stacklevel=3,
         )
     try:
@@ -300,27 +300,24 @@ def load_checkpoint(path: PathLike, sim: Simulation, *, chunk_steps: int | None 
     )
 
 
-def restart(sim: Simulation, path: PathLike, *, t_end: float | None = None,
-            **run_kwargs: Any) -> RunResult:
-    """Continue the run checkpointed at ``path`` with ``sim`` (built like the original).
-
-    t_end [s] defaults to the checkpointed run's; chunk_steps and snapshot_every default to
-    the checkpointed ones (the same chunk_steps keeps the continuation bit for bit). The run
-    file is continued in place unless ``out=`` names another one; pass ``checkpoint=`` to keep
-    checkpointing (it may be the same path). Other keywords go to ``Simulation.run``.
-    """
+def resume_arguments(path: PathLike, t_end: float | None, run_kwargs: dict) -> tuple[float, dict]:
+    """(t_end, run keywords) that continue the run checkpointed at ``path`` (used by
+    :meth:`jisph.driver.Simulation.restart`): t_end [s] defaults to the checkpointed run's;
+    chunk_steps and snapshot_every default to the checkpointed ones (the same chunk_steps keeps
+    the continuation bit for bit). Raises ValueError if the run is already at t_end."""
     ck = read_checkpoint(path)
     a = ck["attrs"]
     every = float(a.get("snapshot_every", math.nan))
-    run_kwargs.setdefault("chunk_steps", int(a["chunk_steps"]))
-    run_kwargs.setdefault("snapshot_every", None if math.isnan(every) else every)
+    kw = dict(run_kwargs)
+    kw.setdefault("chunk_steps", int(a["chunk_steps"]))
+    kw.setdefault("snapshot_every", None if math.isnan(every) else every)
     t_end = float(a["t_end"]) if t_end is None else t_end
     if float(ck["t"]) >= t_end * (1 - 1e-12):
         raise ValueError(
             f"{path}: the checkpointed run is already at t = {float(ck['t']):.6g} s >= t_end = "
             f"{t_end:.6g} s; pass a larger t_end to extend it"
         )
-    return sim.run(t_end, restart_from=path, **run_kwargs)
+    return t_end, kw
 
 
 class Checkpointer:

@@ -140,11 +140,9 @@ def _run(args) -> int:
     if args.snapshot_every is not None:
         kw["snapshot_every"] = args.snapshot_every
     if args.restart:
-        from jisph.checkpoint import restart
-
         print(f"model {model.name} ({model.describe()}), dtype {args.dtype}, "
               f"restarting from {args.restart} -> {out}")
-        res = restart(sim, args.restart, t_end=args.t_end, **kw)
+        res = sim.restart(args.restart, t_end=args.t_end, **kw)
     else:
         t_end = 2.0 if args.t_end is None else args.t_end
         print(f"model {model.name} ({model.describe()}), dtype {args.dtype}, t_end {t_end} s "

@@ -18,8 +18,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jisph import __version__
 from jisph import operators as ops
+from jisph._version import __version__
 from jisph.kernel import lattice_sum
 from jisph.model import MODEL1, Model
 from jisph.neighbours import DomainError, NeighbourSearch, default_skin
@@ -205,6 +205,19 @@ class Simulation:
             self._chunks[key] = jax.jit(chunk)
         return self._chunks[key]
 
+    def restart(self, path, *, t_end: float | None = None, **run_kwargs) -> RunResult:
+        """Continue the run checkpointed at ``path`` (this simulation built like the original).
+
+        t_end [s] defaults to the checkpointed run's; chunk_steps and snapshot_every default to
+        the checkpointed ones (the same chunk_steps keeps the continuation bit for bit). The run
+        file is continued in place unless ``out=`` names another one; pass ``checkpoint=`` to
+        keep checkpointing (it may be the same path). Other keywords go to :meth:`run`.
+        """
+        from jisph.checkpoint import resume_arguments
+
+        t_end, kw = resume_arguments(path, t_end, run_kwargs)
+        return self.run(t_end, restart_from=path, **kw)
+
     def run(
         self,
         t_end: float,
@@ -229,7 +242,7 @@ class Simulation:
         on an exception; 0: after every chunk). restart_from: continue the run checkpointed
         there (state, neighbour list, params, counters; its run file is continued in place
         unless ``out`` names another); use the checkpointed chunk_steps to continue bit for
-        bit, or :func:`jisph.checkpoint.restart`, which does.
+        bit, or :meth:`restart`, which does.
         """
         if not t_end > 0:
             raise ValueError(f"t_end = {t_end} must be > 0 (seconds)")

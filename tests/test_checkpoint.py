@@ -107,19 +107,19 @@ def test_interrupted_run_restarts_bit_for_bit(straight, fresh, tmp_path, monkeyp
     assert jio.load(out)["attrs"]["status"] == "error"
 
     # a new Simulation object continues the run file in place, bit for bit
-    res = jc.restart(fresh, ck, checkpoint=ck_end, progress=False)
+    res = fresh.restart(ck, checkpoint=ck_end, progress=False)
     _assert_same(ref, ref_file, res, out)
     done = jc.read_checkpoint(ck_end)
     assert np.array_equal(done["step"], ref.state.step)
     assert done["attrs"]["status"] == "complete"
     assert done["attrs"]["n_steps"] == len(ref.time)
     with pytest.raises(ValueError, match="already at t = 0.02 s >= t_end = 0.02 s"):
-        jc.restart(fresh, ck_end)
+        fresh.restart(ck_end)
 
     # the same checkpoint again, the run file now left as by a SIGKILL mid-write: it is
     # recovered, cut back to the checkpoint and continued, again bit for bit
     _kill_while_writing(out)
-    res = jc.restart(fresh, ck, progress=False)
+    res = fresh.restart(ck, progress=False)
     _assert_same(ref, ref_file, res, out)
 
 
