@@ -22,6 +22,7 @@ WALL_ROWS = ("lumped", "plain")
 GC_DENSITIES = ("rho0", "summation", "oger")
 WALL_CONTACTS = ("continued", "solved")
 WALL_FLUXES = ("body_force", "all")
+WALL_CONTINUATIONS = ("one_sided", "gradient")
 
 
 class ModelParams(NamedTuple):
@@ -91,6 +92,13 @@ class Model:
         is blind to its own motion along and towards the wall, and a 2dx zigzag of the wall
         pressures grows under a free surface (dam break at a/40: ±300 Pa by 30 ms, a particle
         through the wall at 0.13 s; still water: 5× the pressure noise), docs/method.md §6.2.
+    wall_continuation: the pressure of dry and contact-line boundary particles, continued from
+        each fluid neighbour f: ``"one_sided"`` (default) the larger of p_f + ∇p_f·(r_b − r_f),
+        along the fluid's own gradient (right where the fluid falls freely along the wall), and
+        the hydrostatic p_f + ρ0 (b − a_b)·(r_b − r_f) (right where the wall holds the fluid up);
+        ``"gradient"`` the first alone, which leaves a film one particle thick on a floor (every
+        particle at p = 0) unsupported: in the dam break at a/40 MODEL1 loses the surge front's
+        tip through the floor at t = 0.225 s (docs/method.md §6.2).
     courant: C_u in Δt = C_u dx / max|u| (docs/method.md §4), in (0, 1].
     clamp_negative: clamp negative pressure to 0 after the solve (off by default).
     shifting: Fickian particle-shifting coefficient A (Lind et al. 2012) applied after the
@@ -131,6 +139,7 @@ class Model:
     gc_density: str = "rho0"
     wall_contact: str = "continued"
     wall_flux: str = "body_force"
+    wall_continuation: str = "one_sided"
 
     def __post_init__(self):
         _check_choice("gradient", self.gradient, GRADIENTS)
@@ -141,6 +150,7 @@ class Model:
         _check_choice("gc_density", self.gc_density, GC_DENSITIES)
         _check_choice("wall_contact", self.wall_contact, WALL_CONTACTS)
         _check_choice("wall_flux", self.wall_flux, WALL_FLUXES)
+        _check_choice("wall_continuation", self.wall_continuation, WALL_CONTINUATIONS)
         _check_range("alpha_ds", self.alpha_ds, 0.0, 1.0, lo_open=True, hi_open=True)
         if self.kappa is not None:
             _check_range("kappa", self.kappa, 0.0, 2.0, lo_open=True)

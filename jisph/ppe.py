@@ -169,7 +169,8 @@ def dummy_offset(r: Array, dummy: Array, group: Array, accel: Array, rho0: float
 
 
 def dry_wall_pressure(
-    p: Array, r: Array, w: Array, j: Array, fluid: Array, dry: Array, grad_p: Array
+    p: Array, r: Array, w: Array, j: Array, fluid: Array, dry: Array, grad_p: Array,
+    b_rel: Array | None = None, rho0: float = 1000.0,
 ) -> Array:
     """Pressure of dry boundary particles (walls above the water, or at the contact line, and
     their dummies) continued from the fluid along the fluid's own pressure gradient:
@@ -182,10 +183,17 @@ def dry_wall_pressure(
     corner of a hydrostatic tank at dx = 1 cm); continued with the hydrostatic b instead of
     the fluid's own gradient, the negative pressure above the water line pulled a column's
     top, falling along the wall, into the wall (dam break, docs/method.md §6.2).
+
+    b_rel: (N, 2) body force minus the boundary particle's own acceleration, b − a_b [m/s²]:
+    given, each fluid neighbour's continuation is the larger of the gradient one and the
+    hydrostatic p_f + ρ0 (b − a_b)·(r_b − r_f), so that a wall under a film one particle thick
+    (all at p = 0, no gradient) still carries its weight.
     """
     wf = jnp.where(gather(fluid, j), w, 0.0)
     dr = r[:, None, :] - gather(r, j)
     ext = gather(p, j) + jnp.sum(dr * gather(grad_p, j), axis=-1)
+    if b_rel is not None:
+        ext = jnp.maximum(ext, gather(p, j) + rho0 * jnp.sum(dr * b_rel[:, None, :], axis=-1))
     den = jnp.sum(wf, axis=1)
     pb = jnp.sum(wf * ext, axis=1) / jnp.where(den > 0, den, 1.0)
     return jnp.where(dry & (den > 0), pb, p)

@@ -252,29 +252,44 @@ class WallContinuation(NamedTuple):
     """What continues the fluid's pressure onto dry boundary particles (docs/method.md §6.2).
 
     dry: boundary particles whose group is not solved for; m_cont: M_i with V = m/ρ0 over every
-    neighbour; l_cont: its renormalisation; vol0: m/ρ0 [m²].
+    neighbour; l_cont: its renormalisation; vol0: m/ρ0 [m²]; b_rel: b − a_b [m/s²] (N, 2) for
+    the one-sided continuation, None for the gradient one; rho0 [kg/m³].
     """
 
     dry: Array
     m_cont: Array
     l_cont: Array
     vol0: Array
+    b_rel: Array | None
+    rho0: float
 
 
 def wall_continuation(pr: Pairs, m: Array, unknown: Array, lay: Layout, *, rho0: float,
-                      det_min: float) -> WallContinuation:
+                      det_min: float, g: Array | None = None, body_state=None,
+                      mode: str = "gradient") -> WallContinuation:
+    """What :func:`continue_pressure` needs; mode ``"one_sided"`` (with g, the body force
+    [m/s²]) also continues hydrostatically and keeps the larger value (docs/method.md §6.2)."""
     dry = lay.boundary & ~unknown[lay.wall_of]
     vol0 = m / rho0
     m_cont = ops.correction_matrix(pr, vol0)
     l_cont, _ = ops.renormalisation(m_cont, det_min)
-    return WallContinuation(dry=dry, m_cont=m_cont, l_cont=l_cont, vol0=vol0)
+    b_rel = None
+    if mode == "one_sided":
+        b_rel = jnp.broadcast_to(g, m.shape + (2,))
+        if lay.has_body and not lay.passive:
+            a_pts = jnp.zeros_like(b_rel).at[lay.body_idx].set(
+                rigid.point_acceleration(body_state))
+            b_rel = b_rel - a_pts
+    return WallContinuation(dry=dry, m_cont=m_cont, l_cont=l_cont, vol0=vol0, b_rel=b_rel,
+                            rho0=rho0)
 
 
 def continue_pressure(wc: WallContinuation, pr: Pairs, p: Array, r: Array, lay: Layout) -> Array:
     """p with the dry boundary particles set to the fluid's pressure continued along the
-    fluid's own gradient (ppe.dry_wall_pressure)."""
+    fluid's own gradient, or the larger of that and the hydrostatic continuation
+    (ppe.dry_wall_pressure)."""
     grad = ops.difference_gradient(pr, p, wc.vol0, wc.l_cont)
-    return ppe.dry_wall_pressure(p, r, pr.w, pr.j, lay.fluid, wc.dry, grad)
+    return ppe.dry_wall_pressure(p, r, pr.w, pr.j, lay.fluid, wc.dry, grad, wc.b_rel, wc.rho0)
 
 
 # --- corrector ---------------------------------------------------------------------------------

@@ -131,7 +131,8 @@ def make_step(
         wc = None
         if lay.has_walls:  # dry boundary is Dirichlet at the fluid's continued pressure (p^n)
             wc = sg.wall_continuation(pr, pn.m, system.unknown, lay, rho0=rho0,
-                                      det_min=model.det_min)
+                                      det_min=model.det_min, g=g, body_state=body_st,
+                                      mode=model.wall_continuation)
             offset = jnp.where(wc.dry, sg.continue_pressure(wc, pr, pn.p, r_star, lay), offset)
         p_new, info = ppe.solve(system, source, offset, pn.p, tol=tol, maxiter=physics.cg_maxiter)
         if model.clamp_negative:

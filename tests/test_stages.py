@@ -151,3 +151,43 @@ def test_runs_end_on_t_end_from_a_few_ulps_short(dtype, t_end):
         active, _ = sg.land_on_end(t, dt_nominal, t_end, dtype)
         if bool(sg.finished(np.asarray(t), t_end, dtype)):
             assert not bool(active)
+
+
+@pytest.mark.parametrize("mode", ["one_sided", "gradient"])
+def test_a_floor_carries_the_weight_of_a_film_one_particle_thick(mode):
+    """Every particle of a one-row film is on the surface (p = 0), so the fluid's own gradient
+    is 0 and the floor continued along it carries nothing; continued one-sidedly the floor and
+    its dummies take the hydrostatic field below the film, and GC (exact for linear p) gives
+    the film exactly the acceleration that cancels gravity."""
+    from jisph.scenes.builder import SceneBuilder
+
+    dx = 0.01
+    model = get_model("MODEL2", wall_continuation=mode)
+    b = SceneBuilder(dx=dx, h_over_dx=model.h_over_dx, name="film")
+    b.add_tank(width=0.2, height=0.05)
+    b.add_fluid((dx, dx), (0.2 - dx, dx + 1e-9))
+    b.set_gravity(G)
+    b.pad_domain(top=2 * dx)
+    scene = b.build()
+    sim = Simulation(scene, model)
+    p0 = sim.particles
+    pr = ops.make_pairs(p0.r, sim.nbrs.idx, sim.h)
+    lay = sg.make_layout(scene.kind, scene.wall_of, None)
+    _, surface = sg.density_and_surface(pr, p0.m, lay, beta=model.beta, rho0=1000.0, h=sim.h,
+                                        surface_divr=model.surface_divr)
+    fl = np.asarray(lay.fluid)
+    assert np.asarray(surface)[fl].all()
+    unknown = sg.ppe_unknowns(pr, surface, lay, wall_contact=model.wall_contact)
+    system = sg.ppe_system(pr, jnp.zeros_like(pr.w), unknown, lay, lump=True)
+    wc = sg.wall_continuation(pr, p0.m, system.unknown, lay, rho0=1000.0, det_min=model.det_min,
+                              g=jnp.array([0.0, -G]), mode=mode)
+    p = sg.continue_pressure(wc, pr, jnp.zeros_like(p0.p), p0.r, lay)
+    corr = sg.pressure_gradient(pr, p, p, p0.rho, p0.m, lay, model, rho0=1000.0,
+                                m_cont=wc.m_cont)
+    r = np.asarray(p0.r)
+    middle = fl & (np.abs(r[:, 0] - 0.1) < 0.05)
+    acc_y = -np.asarray(corr.grad_p)[middle, 1]
+    if mode == "one_sided":
+        np.testing.assert_allclose(acc_y, G, rtol=1e-9)
+    else:
+        np.testing.assert_allclose(acc_y, 0.0, atol=1e-9)
