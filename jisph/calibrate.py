@@ -24,14 +24,12 @@ from __future__ import annotations
 import time as _time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from functools import partial
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
 
-from jisph.grad import build_step, make_probe_loss, rollout
 from jisph.model import ModelParams
 
 #: Open interval each ModelParams field is kept in by the sigmoid transform.
@@ -63,29 +61,10 @@ def from_unconstrained(name: str, z):
 def probe_history(
     sim, params: ModelParams, *, n_steps: int, probe: str | Sequence[str] = "wall"
 ) -> np.ndarray:
-    """Pressure history [Pa] of ``probe`` in a fixed-step run at ``params``: (n_steps,) for
-    one probe name, (n_steps, P) for a sequence of P names.
-
-    Raises RuntimeError if the neighbour list overflowed (allocate ``sim`` with more room).
-    """
-    if hasattr(sim, "probe_history"):  # an Ensemble: (B, n_steps[, P])
-        return sim.probe_history(params, n_steps=n_steps, probe=probe)
-    names = (probe,) if isinstance(probe, str) else tuple(probe)
-    step = build_step(sim, probes=names)
-    params = jax.tree_util.tree_map(lambda v: jnp.asarray(v, sim.dtype), params)
-
-    @jax.jit
-    def run(p):
-        _, nb, _, pv = rollout(step, sim.initial_state(), sim.nbrs, p, n_steps,
-                               checkpoint_every=0)
-        return pv, nb.did_buffer_overflow
-
-    hist, overflow = run(params)
-    if bool(overflow):
-        raise RuntimeError("neighbour list overflowed during the run: rebuild the simulation "
-                           "with a larger capacity_multiplier")
-    hist = np.asarray(hist)
-    return hist[:, 0] if isinstance(probe, str) else hist
+    """Pressure history [Pa] of ``probe`` in a fixed-step run at ``params`` (a Simulation:
+    (n_steps[, P]); an Ensemble: (B, n_steps[, P])). Raises RuntimeError if the neighbour list
+    overflowed."""
+    return sim.probe_history(params, n_steps=n_steps, probe=probe)
 
 
 def twin_target(
@@ -197,8 +176,7 @@ def calibrate(
     opt = optax.adam(schedule)
 
     def build():
-        make = sim.probe_loss if hasattr(sim, "probe_loss") else partial(make_probe_loss, sim)
-        loss = make(target, n_steps=n_steps, probe=probe, t_min=t_min,
+        loss = sim.probe_loss(target, n_steps=n_steps, probe=probe, t_min=t_min,
                     checkpoint_every=checkpoint_every)
 
         def objective(z):
@@ -230,12 +208,7 @@ def calibrate(
             reallocations += 1
             if reallocations > 5:
                 raise RuntimeError("neighbour list keeps overflowing during calibration")
-            if hasattr(sim, "set_extra_capacity"):  # an Ensemble
-                sim.set_extra_capacity(sim._extra + max(4, sim.template.max_occupancy // 4))
-            else:
-                extra = max(4, int(0.25 * sim.search.capacity(sim.nbrs)))
-                sim.nbrs = sim.search.allocate(sim.initial_state().particles.r,
-                                               extra_capacity=extra)
+            sim.grow_neighbour_capacity()
             loss, iterate = build()
             continue
         value = float(value)

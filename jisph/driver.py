@@ -205,6 +205,40 @@ class Simulation:
             self._chunks[key] = jax.jit(chunk)
         return self._chunks[key]
 
+    # -- what calibration and losses use (an Ensemble has the same three methods) ---------
+
+    def probe_history(self, params, *, n_steps: int, probe="wall") -> np.ndarray:
+        """Pressure history [Pa] of ``probe`` in a fixed-step run at ``params``: (n_steps,) for
+        one probe name, (n_steps, P) for a sequence of P names. Raises RuntimeError if the
+        neighbour list overflowed (then :meth:`grow_neighbour_capacity`)."""
+        names = (probe,) if isinstance(probe, str) else tuple(probe)
+        step = build_step(self, probes=names)
+        params = jax.tree_util.tree_map(lambda v: jnp.asarray(v, self.dtype), params)
+
+        @jax.jit
+        def run(p):
+            _, nb, _, pv = rollout(step, self.initial_state(), self.nbrs, p, n_steps,
+                                   checkpoint_every=0)
+            return pv, nb.did_buffer_overflow
+
+        hist, overflow = run(params)
+        if bool(overflow):
+            raise RuntimeError("neighbour list overflowed during the run: call "
+                               "grow_neighbour_capacity() or raise capacity_multiplier")
+        hist = np.asarray(hist)
+        return hist[:, 0] if isinstance(probe, str) else hist
+
+    def probe_loss(self, target, **kwargs):
+        """:func:`jisph.grad.make_probe_loss` for this simulation."""
+        from jisph.grad import make_probe_loss
+
+        return make_probe_loss(self, target, **kwargs)
+
+    def grow_neighbour_capacity(self) -> None:
+        """Reallocate the initial neighbour list with a quarter more slots."""
+        extra = max(4, int(0.25 * self.search.capacity(self.nbrs)))
+        self.nbrs = self.search.allocate(self.particles.r, extra_capacity=extra)
+
     def restart(self, path, *, t_end: float | None = None, **run_kwargs) -> RunResult:
         """Continue the run checkpointed at ``path`` (this simulation built like the original).
 

@@ -211,6 +211,10 @@ class Ensemble:
 
     # -- neighbour lists -------------------------------------------------------------------
 
+    def grow_neighbour_capacity(self) -> None:
+        """Reallocate the shared list with a quarter more slots."""
+        self.set_extra_capacity(self._extra + max(4, self.template.max_occupancy // 4))
+
     def set_extra_capacity(self, extra: int) -> None:
         """Reallocate the shared list with ``extra`` slots beyond the worst member's need
         (neighbour and cell buffers; negative values undersize it, which tests use to force
