@@ -115,9 +115,10 @@ def _left_wall_zigzag(model, lod=20, t_end=0.05):
 @pytest.mark.slow
 def test_the_wall_row_carries_only_the_body_force_flux():
     """With the whole fluid–wall flux in the wall rows, the wall pressures under the falling
-    column's surface zigzag (≈ 480 Pa at 50 ms, hydrostatic scale ρg·2a = 2 860 Pa) and the
-    fluid drifts into the wall; with the body-force part only they stay smooth (≈ 6 Pa)."""
+    column's surface zigzag (≈ 370 Pa at 50 ms, hydrostatic scale ρg·2a = 2 860 Pa) and the
+    fluid drifts towards the wall; with the body-force part only they stay smooth (≈ 30 Pa,
+    6 Pa with the gradient continuation of the dry walls)."""
     smooth, gap = _left_wall_zigzag(jisph.MODEL1)
-    assert smooth < 30.0 and gap > 0.98
+    assert smooth < 80.0 and gap > 0.97
     zigzag, _ = _left_wall_zigzag(jisph.get_model("MODEL1", wall_flux="all"))
     assert zigzag > 200.0

@@ -57,7 +57,7 @@ def _params(**kw):
 @pytest.mark.parametrize("field", ["alpha_ds", "kappa"])
 def test_ad_matches_central_difference(loss_and_grad, field):
     vg, value = loss_and_grad
-    for shift in (0.0, 3e-4, 6e-4, 9e-4):
+    for shift in (0.0, 3e-4, 6e-4, 9e-4, 1.2e-3, 1.5e-3, 2e-3):
         p = _params(alpha_ds=0.85 + shift)
         fd6 = central_difference(value, p, field, 1e-6)
         fd7 = central_difference(value, p, field, 1e-7)
