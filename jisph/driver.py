@@ -26,8 +26,8 @@ from jisph.neighbours import DomainError, NeighbourSearch, default_skin
 from jisph.ppe import free_surface
 from jisph.rollout import build_step, rollout
 from jisph.scenes.builder import Scene
-from jisph.stages import finished
 from jisph.state import Kind, Particles, SimState, StepInfo
+from jisph.timecontrol import finished
 
 DTYPES = ("float32", "float64")
 

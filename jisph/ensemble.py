@@ -61,8 +61,8 @@ from jisph.grad import LossAux, ProbeLoss, step_times
 from jisph.model import MODEL1, Model, ModelParams
 from jisph.rollout import build_step, rollout
 from jisph.scenes.builder import Scene
-from jisph.stages import finished
 from jisph.state import SimState, StepInfo
+from jisph.timecontrol import finished
 
 AXIS = "batch"  # mesh axis the members are split over
 MEMBER = "member"  # vmap axis inside one device's slice

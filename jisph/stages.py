@@ -324,10 +324,7 @@ def pressure_gradient(pr: Pairs, p: Array, p_grad: Array, rho_s: Array, m: Array
         rho_g = jnp.full_like(rho_s, rho0)
     vol = m / rho_g
     mmat = m_cont if (const_rho and m_cont is not None) else ops.correction_matrix(pr, vol)
-    if gc:
-        lmat, det = ops.renormalisation(mmat, model.det_min, model.gc_safeguard)
-    else:
-        lmat, det = ops.renormalisation(mmat, model.det_min)
+    lmat, det = ops.renormalisation(mmat, model.det_min, model.gc_safeguard if gc else "identity")
     if model.surface_mirror:  # the mirror completes the support: the full-lattice L
         c_full = (m / rho0) * lattice_m
         l_full = jnp.eye(2, dtype=lmat.dtype)[None] / c_full[:, None, None]
@@ -372,42 +369,6 @@ def place_body(r: Array, u: Array, body_state, lay: Layout):
     return r.at[lay.body_idx].set(rb), u.at[lay.body_idx].set(ub)
 
 
-def end_slack(t_end: float, dtype) -> float:
-    """How close to t_end [s] a run counts as finished: 8 ulps of t_end in ``dtype`` (a few
-    ulps below t_end, t + Δt == t in float32, so a run must not aim closer)."""
-    return 8 * float(jnp.finfo(dtype).eps) * t_end
-
-
-def finished(t, t_end: float, dtype):
-    """True where the time t [s] counts as t_end (host side; the step does nothing there).
-    The remaining time is computed in ``dtype``, as the step computes it."""
-    dt_ = np.dtype(jnp.dtype(dtype))
-    return (dt_.type(t_end) - np.asarray(t, dt_)) <= end_slack(t_end, dtype)
-
-
-def land_on_end(t, dt_nominal, t_end: float, dtype):
-    """(active, Δt): the step shortened so that a whole number of equal steps lands on t_end,
-    and inactive (it leaves the state as it is) once :func:`finished` holds."""
-    remaining = t_end - t
-    nsub = jnp.maximum(jnp.ceil(remaining / dt_nominal - 1e-6), 1.0)
-    active = remaining > jnp.maximum(1e-9 * dt_nominal, end_slack(t_end, dtype))
-    return active, jnp.where(active, remaining / nsub, dt_nominal)
-
-
-def time_step(u: Array, fluid: Array, g: Array | None, *, courant: float, dx: float,
-              h: float, nu: float, dt_max: float):
-    """Δt = min(C_u dx/max|u|, 0.125h²/ν, 0.25 sqrt(h/|g|), Δt_max) (docs/method.md §4)."""
-    umax = jnp.max(jnp.where(fluid, jnp.linalg.norm(u, axis=1), 0.0))
-    tiny = jnp.asarray(1e-30, u.dtype)
-    dt = jnp.minimum(courant * dx / jnp.maximum(umax, tiny), dt_max)
-    if nu > 0:
-        dt = jnp.minimum(dt, 0.125 * h * h / nu)
-    if g is not None:
-        amax = jnp.linalg.norm(g)
-        dt = jnp.minimum(dt, 0.25 * jnp.sqrt(h / jnp.maximum(amax, tiny)))
-    return dt
-
-
 __all__ = [
     "Correction",
     "Layout",
@@ -418,9 +379,6 @@ __all__ = [
     "density_and_surface",
     "dummy_offsets",
     "ecs_ingredients",
-    "end_slack",
-    "finished",
-    "land_on_end",
     "lumped_pair_weights",
     "make_layout",
     "mirror_diagonal",
@@ -430,6 +388,5 @@ __all__ = [
     "ppe_unknowns",
     "predictor",
     "pressure_gradient",
-    "time_step",
     "wall_continuation",
 ]

@@ -19,6 +19,7 @@ from jax_md.partition import PEC
 from jisph import operators as ops
 from jisph import ppe, rigid
 from jisph import stages as sg
+from jisph import timecontrol as tc
 from jisph.kernel import lattice_sums
 from jisph.model import Model, ModelParams
 from jisph.neighbours import NeighbourSearch
@@ -91,13 +92,13 @@ def make_step(
     def time_step(p: Particles, t):
         if physics.dt is not None:
             return jnp.asarray(physics.dt, dtype)
-        return sg.time_step(p.u, lay.fluid, None if gravity is None else body_force(t),
+        return tc.time_step(p.u, lay.fluid, None if gravity is None else body_force(t),
                             courant=model.courant, dx=dx, h=h, nu=nu, dt_max=physics.dt_max)
 
     def landing(t, dt_nominal):
         if t_end is None:
             return jnp.asarray(True), dt_nominal
-        return sg.land_on_end(t, dt_nominal, t_end, dtype)
+        return tc.land_on_end(t, dt_nominal, t_end, dtype)
 
     def support_pairs(r, nbrs):
         """Pairs inside 2h, packed (the slots set every pair sum's cost). A row with

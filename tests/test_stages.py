@@ -6,6 +6,7 @@ import pytest
 
 from jisph import operators as ops
 from jisph import stages as sg
+from jisph import timecontrol as tc
 from jisph.driver import Simulation
 from jisph.model import get_model
 from jisph.scenes import hydrostatic
@@ -123,10 +124,10 @@ def test_gc_gradient_of_the_hydrostatic_field_is_gravity(tank):
 def test_time_step_takes_the_smallest_limit():
     u = jnp.array([[0.0, 2.0], [0.0, 0.0]])
     fluid = jnp.array([True, False])
-    dt = sg.time_step(u, fluid, jnp.array([0.0, -G]), courant=0.1, dx=0.01, h=0.014, nu=0.0,
+    dt = tc.time_step(u, fluid, jnp.array([0.0, -G]), courant=0.1, dx=0.01, h=0.014, nu=0.0,
                       dt_max=1.0)
     assert float(dt) == pytest.approx(0.1 * 0.01 / 2.0)
-    dt = sg.time_step(u * 0, fluid, None, courant=0.1, dx=0.01, h=0.014, nu=1e-6, dt_max=1.0)
+    dt = tc.time_step(u * 0, fluid, None, courant=0.1, dx=0.01, h=0.014, nu=1e-6, dt_max=1.0)
     assert float(dt) == pytest.approx(min(1.0, 0.125 * 0.014**2 / 1e-6))
 
 
@@ -141,15 +142,15 @@ def test_runs_end_on_t_end_from_a_few_ulps_short(dtype, t_end):
     for k in range(0, 60):
         t = jnp.asarray(t_end - k * eps * t_end, dtype)
         steps = 0
-        while not bool(sg.finished(np.asarray(t), t_end, dtype)):
-            active, dt = sg.land_on_end(t, dt_nominal, t_end, dtype)
+        while not bool(tc.finished(np.asarray(t), t_end, dtype)):
+            active, dt = tc.land_on_end(t, dt_nominal, t_end, dtype)
             if not bool(active):
                 break
             t, steps = t + dt, steps + 1
             assert steps <= 2, (k, float(t))
         assert abs(float(t) - t_end) <= 60 * eps * t_end
-        active, _ = sg.land_on_end(t, dt_nominal, t_end, dtype)
-        if bool(sg.finished(np.asarray(t), t_end, dtype)):
+        active, _ = tc.land_on_end(t, dt_nominal, t_end, dtype)
+        if bool(tc.finished(np.asarray(t), t_end, dtype)):
             assert not bool(active)
 
 
