@@ -21,7 +21,7 @@ import jax
 jax.config.update("jax_enable_x64", True)
 
 from jisph.manifest import write_manifest  # noqa: E402
-from jisph.table1 import run_case  # noqa: E402
+from jisph.reproduce.table1 import run_case  # noqa: E402
 
 COLUMNS = ("model", "case", "alpha_ds", "rmse_wall", "rmse_probe", "ds_active_mean",
            "ds_active_max", "max_speed", "status", "wall_s")

@@ -57,8 +57,7 @@ def scene(model, case, geo):
 
 def evaluate(model, alpha, case, geo, t_end, dtype):
     sim = Simulation(scene(model, case, geo), model, dtype=dtype)
-    params = model.params._replace(alpha_ds=alpha)
-    res = sim.run(t_end, params=params, progress=False)
+    res = sim.run(t_end, model=model.replace(alpha_ds=alpha), progress=False)
     return res.rmse("wall", sim.scene.theory["wall"])
 
 

@@ -56,7 +56,7 @@ def best_of(fn, repeat):
 def measure(b, geo, steps, repeat):
     ens = Ensemble.from_seeds(og.build, list(range(b)), MODEL3, devices=jax.devices()[:1],
                               **geo)
-    params = jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float64), MODEL3.params)
+    params = jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float64), MODEL3)
     state = ens.initial_state()
     nbrs = ens._place_lists(ens.template, state.particles.r)
     cap = (ens.template.max_occupancy, ens.template.cell_list_capacity)

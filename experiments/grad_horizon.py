@@ -78,7 +78,7 @@ def weighted_loss(sim: Simulation, n_max: int, checkpoint_every: int = 1):
 
 
 def params_at(**kw):
-    p = MODEL3.params._replace(**kw)
+    p = MODEL3.with_values(**kw)
     return jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float64), p)
 
 

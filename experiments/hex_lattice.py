@@ -30,7 +30,8 @@ import jisph  # noqa: E402
 import jisph.driver as driver  # noqa: E402
 from jisph import kernel  # noqa: E402
 from jisph.scenes import hydrostatic  # noqa: E402
-from jisph.scenes.builder import Scene, _nearest  # noqa: E402
+from jisph.scenes.builder import Scene  # noqa: E402
+from jisph.scenes.geometry import nearest  # noqa: E402
 from jisph.state import Kind  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -96,8 +97,8 @@ def hex_tank(model: jisph.Model, *, dx: float, width: float, depth: float) -> Sc
                            np.full((~wall).sum(), Kind.DUMMY)]).astype(np.int32)
     wall_of = np.arange(len(r))
     dm, wl = np.flatnonzero(kind == Kind.DUMMY), np.flatnonzero(kind == Kind.WALL)
-    wall_of[dm] = wl[_nearest(r[dm], r[wl])]
-    bottom = int(wl[_nearest(np.array([[w / 2, 0.0]]), r[wl])[0]])
+    wall_of[dm] = wl[nearest(r[dm], r[wl])]
+    bottom = int(wl[nearest(np.array([[w / 2, 0.0]]), r[wl])[0]])
     probes = tuple(
         pb._replace(index=bottom) if pb.index is not None
         else pb._replace(point=(w / 2, pb.point[1])) for pb in base.probes

@@ -55,7 +55,7 @@ def main() -> None:
     st = sim.run(0.05, progress=False, chunk_steps=100).state
     step = sim.make_step(None)
     nbrs = sim.search.allocate(st.particles.r)
-    params = model.params
+    params = model
     p = st.particles
     h = sim.h
     rho0 = sc.physics.rho0
@@ -82,7 +82,8 @@ def main() -> None:
     rho = jax.jit(f_density)(pr, p.m)
 
     def f_assemble(pr_, u, m, rho_):
-        a_ = ops.laplacian_weights(pr_, "hl", m=m, rho=rho_, rho0=rho0, kappa=params.kappa, h=h)
+        a_ = ops.laplacian_weights(pr_, "hl", m=m, rho=rho_, rho0=rho0,
+                                   kappa=params.kappa_value, h=h)
         src = ops.hs_source(ops.density_rate(pr_, u, m), rho0, 2.5e-4)
         return a_, src
 

@@ -14,7 +14,7 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-from jisph.bench import speed_accuracy  # noqa: E402
+from jisph.reproduce.bench import speed_accuracy  # noqa: E402
 
 
 def main() -> None:

@@ -80,27 +80,6 @@ class StepBudgetExceeded(RuntimeError):
     """A segment ran past its step budget: the time step collapsed (a blow-up in progress)."""
 
 
-def _guarded(sim_cls):
-    """A Simulation subclass whose run() stops once ``budget`` steps have been attempted.
-
-    The driver asks for a jitted chunk before each one it runs, so counting those requests is
-    a hook into its loop that leaves its checks (overflow, NaN, domain, PCG) untouched.
-    """
-
-    class GuardedSimulation(sim_cls):
-        budget: float | None = None
-        used: int = 0
-
-        def chunk_fn(self, t_end: float, n_steps: int):
-            if self.budget is not None:
-                if self.used + n_steps > self.budget:
-                    raise StepBudgetExceeded(f"step budget {self.budget:.0f} exhausted")
-                self.used += n_steps
-            return super().chunk_fn(t_end, n_steps)
-
-    return GuardedSimulation
-
-
 def run_one(model, l_over_dx: int, t_omega_end: float, t_omega_acc: float, out: Path, *,
             dtype: str, omega: float = 1.0, side: float = 1.0,
             collapse_factor: float = COLLAPSE_FACTOR) -> dict:
@@ -113,11 +92,12 @@ def run_one(model, l_over_dx: int, t_omega_end: float, t_omega_acc: float, out: 
     from jisph.driver import CGWarning
     from jisph.io import load
     from jisph.neighbours import DomainError
+    from jisph.observers import StepBudget
     from jisph.scenes import square_patch as sp
 
     scene = sp.build(model=model, l_over_dx=l_over_dx, side=side, omega=omega,
                      t_omega_max=max(t_omega_end, 2.0))
-    sim = _guarded(Simulation)(scene, model, dtype=dtype)
+    sim = Simulation(scene, model, dtype=dtype)
     rho0 = scene.physics.rho0
     scale = rho0 * omega**2 * side**2
     stops = sorted({c for c in CHECKPOINTS if c < t_omega_end - 1e-12} | {t_omega_end})
@@ -138,18 +118,19 @@ def run_one(model, l_over_dx: int, t_omega_end: float, t_omega_acc: float, out: 
     for k, tw in enumerate(stops):
         path = out / "runs" / f"{model.name}_L{l_over_dx}_seg{k}.h5"
         nominal = (tw - reached) / omega / dt_cap
-        sim.budget, sim.used = collapse_factor * nominal + 50, 0
+        budget = int(collapse_factor * nominal + 50)
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", CGWarning)  # counted in res.cg_failures
-                res = sim.run(tw / omega, state=state, out=path, progress=False, chunk_steps=50)
+                res = sim.run(tw / omega, state=state, out=path, progress=False, chunk_steps=50,
+                              observers=[StepBudget(budget, StepBudgetExceeded)])
         except (SimulationError, DomainError, StepBudgetExceeded) as exc:
             # the chunk that failed is not in the run file; what came before it is
             failure = f"{type(exc).__name__}: {exc}"
             run = load(path)
             if isinstance(exc, StepBudgetExceeded):
                 vmax = float(np.max(run["diagnostics"]["max_speed"], initial=0.0))
-                failure = (f"time step collapsed: more than {sim.budget:.0f} steps for tω "
+                failure = (f"time step collapsed: more than {budget} steps for tω "
                            f"{reached:g}–{tw:g} (nominal {nominal:.0f}), max speed "
                            f"{vmax:.3g} m/s")
             times.append(run["probes"]["time"])

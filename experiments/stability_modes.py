@@ -64,10 +64,10 @@ def linearise(model: jisph.Model, *, width: float, depth: float, dx: float, dt_f
         r = p0.r.at[fi].set(x[: 2 * nf].reshape(-1, 2))
         u = p0.u.at[fi].set(x[2 * nf : 4 * nf].reshape(-1, 2))
         s = st._replace(particles=p0._replace(r=r, u=u, p=x[4 * nf :]))
-        return pack(step(s, nb, model.params)[0].particles)
+        return pack(step(s, nb, model)[0].particles)
 
     jac = np.asarray(jax.jit(jax.jacfwd(one_step))(pack(p0)))
-    dt = float(step(st, nb, model.params)[2].dt)
+    dt = float(step(st, nb, model)[2].dt)
     lam, vec = np.linalg.eig(jac)
     order = np.argsort(-np.abs(lam))
     r = np.asarray(p0.r)[np.asarray(fi)]

@@ -15,7 +15,7 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-from jisph.table1 import reproduce  # noqa: E402
+from jisph.reproduce.table1 import reproduce  # noqa: E402
 
 
 def main() -> None:

@@ -7,7 +7,7 @@ carries at a chunk boundary::
                             Simulation.config()), t_end [s], chunk_steps, snapshot_every [s]
                             (NaN: none), next_snapshot [s], cg_failures, reallocations,
                             run_file, run_id, n_steps, n_snapshots (rows of the run file
-                            that belong to the checkpointed state), params (JSON)
+                            that belong to the checkpointed state), the model parameters (JSON)
     /state/particles/<f>    every Particles field (r [m], u [m/s], p [Pa], rho, m, kind, d0,
                             surface), in the run's dtype
     /state/t [s], /state/step
@@ -28,18 +28,18 @@ import json
 import math
 import os
 import re
-import time as _time
 import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import h5py
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jax_md.partition import PartitionError
 
 from jisph._version import __version__
-from jisph.model import ModelParams
+from jisph.model import PARAMETERS, Model
 from jisph.state import Particles, SimState
 
 if TYPE_CHECKING:
@@ -60,7 +60,7 @@ class Resume:
     path: Path
     state: SimState
     nbrs: Any
-    params: ModelParams
+    model: Model
     t_end: float
     chunk_steps: int
     snapshot_every: float | None
@@ -110,7 +110,7 @@ def save_checkpoint(
     state: SimState,
     nbrs: Any,
     *,
-    params: ModelParams,
+    model: Model,
     t_end: float,
     chunk_steps: int,
     snapshot_every: float | None = None,
@@ -158,8 +158,10 @@ def save_checkpoint(
             n_snapshots = writer.n_snapshots if n_snapshots is None else n_snapshots
         a["n_steps"] = int(n_steps or 0)
         a["n_snapshots"] = int(n_snapshots or 0)
-        a["params"] = json.dumps({k: float(np.asarray(v)) for k, v in params._asdict().items()})
-        a["params_dtype"] = str(np.asarray(params[0]).dtype)
+        leaves = jax.tree_util.tree_leaves(model)
+        a["params"] = json.dumps({k: float(np.asarray(v))
+                                  for k, v in zip(PARAMETERS, leaves, strict=True)})
+        a["params_dtype"] = str(np.asarray(leaves[0]).dtype)
         g = f.create_group("state")
         pg = g.create_group("particles")
         for k, v in state.particles._asdict().items():
@@ -284,12 +286,12 @@ def load_checkpoint(path: PathLike, sim: Simulation, *, chunk_steps: int | None 
         cell_list_capacity=None if cap < 0 else cap,
     )
     pdtype = a.get("params_dtype", "float64")
-    params = ModelParams(
+    model = sim.model.with_values(
         **{k: jnp.asarray(v, pdtype) for k, v in json.loads(a["params"]).items()}
     )
     every = float(a.get("snapshot_every", math.nan))
     return Resume(
-        path=path, state=state, nbrs=nbrs, params=params, t_end=float(a["t_end"]),
+        path=path, state=state, nbrs=nbrs, model=model, t_end=float(a["t_end"]),
         chunk_steps=int(a["chunk_steps"]),
         snapshot_every=None if math.isnan(every) else every,
         next_snapshot=float(a.get("next_snapshot", math.inf)),
@@ -318,70 +320,3 @@ def resume_arguments(path: PathLike, t_end: float | None, run_kwargs: dict) -> t
             f"{t_end:.6g} s; pass a larger t_end to extend it"
         )
     return t_end, kw
-
-
-class Checkpointer:
-    """What ``Simulation.run`` uses to write checkpoints while it runs.
-
-    every: wall-clock seconds between checkpoints (None: only at the end of the run and when
-    it stops on an exception or Ctrl-C; 0: after every chunk).
-    """
-
-    def __init__(self, path: PathLike, every: float | None, *, sim: Simulation, t_end: float,
-                 chunk_steps: int, snapshot_every: float | None, params: ModelParams,
-                 writer: RunWriter | None) -> None:
-        if every is not None and not every >= 0:
-            raise ValueError(f"checkpoint_every = {every} must be >= 0 (seconds) or None")
-        self.path = Path(path)
-        if self.path.is_dir():
-            raise OSError(f"cannot write the checkpoint {self.path}: it is a directory")
-        self.every = every
-        self.common = dict(sim=sim, params=params, t_end=t_end, chunk_steps=chunk_steps,
-                           snapshot_every=snapshot_every, writer=writer)
-        self._last: dict | None = None
-        self._saved = True
-        self._t_saved = _time.perf_counter()
-
-    def mark(self, state: SimState, nbrs: Any, *, next_snapshot: float, cg_failures: int,
-             reallocations: int, force: bool = False) -> bool:
-        """Record an accepted chunk boundary; write a checkpoint if due (or ``force``)."""
-        w = self.common["writer"]
-        again = self._last is not None and state is self._last["state"]
-        self._last = dict(
-            state=state, nbrs=nbrs, next_snapshot=next_snapshot, cg_failures=cg_failures,
-            reallocations=reallocations, n_steps=None if w is None else w.n_steps,
-            n_snapshots=None if w is None else w.n_snapshots,
-        )
-        self._saved = False
-        due = self.every is not None and _time.perf_counter() - self._t_saved >= self.every
-        if force or (due and not again):  # the same state again: left to finish()
-            self._save("running")
-            return True
-        return False
-
-    def _save(self, status: str) -> None:
-        last, c = self._last, self.common
-        save_checkpoint(
-            self.path, c["sim"], last["state"], last["nbrs"], params=c["params"],
-            t_end=c["t_end"], chunk_steps=c["chunk_steps"], snapshot_every=c["snapshot_every"],
-            next_snapshot=last["next_snapshot"], cg_failures=last["cg_failures"],
-            reallocations=last["reallocations"], writer=c["writer"], n_steps=last["n_steps"],
-            n_snapshots=last["n_snapshots"], status=status,
-        )
-        self._saved = True
-        self._t_saved = _time.perf_counter()
-
-    def finish(self, status: str) -> None:
-        """At the end of the run (``"complete"``) or when it stops on an exception: save the
-        last accepted chunk boundary. A failing save after an exception only warns, so that
-        it does not hide the original error.
-        """
-        if self._last is None:
-            return
-        if status == "complete":
-            self._save(status)
-            return
-        try:
-            self._save(status)
-        except Exception as exc:  # noqa: BLE001
-            warnings.warn(f"could not write the checkpoint {self.path}: {exc}", stacklevel=2)

@@ -11,8 +11,7 @@ from __future__ import annotations
 
 import json
 import time as _time
-import warnings
-from dataclasses import dataclass, field
+from collections.abc import Sequence
 
 import jax
 import jax.numpy as jnp
@@ -22,53 +21,27 @@ from jisph import operators as ops
 from jisph._version import __version__
 from jisph.kernel import lattice_sum
 from jisph.model import MODEL1, Model
-from jisph.neighbours import DomainError, NeighbourSearch, default_skin
+from jisph.neighbours import NeighbourSearch, default_skin
+from jisph.observers import Checkpointing, LoopCounters, Observer, ProgressBar, RunFile
 from jisph.ppe import free_surface
+from jisph.results import (
+    CGWarning,
+    RunRecords,
+    RunResult,
+    SimulationError,
+    WallCrossingError,
+    check_chunk,
+    wall_crossing,
+)
 from jisph.rollout import build_step, rollout
 from jisph.scenes.builder import Scene
 from jisph.state import Kind, Particles, SimState, StepInfo
 from jisph.timecontrol import finished
 
+__all__ = ["DTYPES", "CGWarning", "RunResult", "Simulation", "SimulationError",
+           "WallCrossingError", "wall_crossing"]
+
 DTYPES = ("float32", "float64")
-
-
-class SimulationError(RuntimeError):
-    """The run cannot go on (non-finite state, failed solve with on_cg_failure='raise')."""
-
-
-class WallCrossingError(SimulationError):
-    """A fluid particle went through a tank wall (a blow-up: walls are impermeable)."""
-
-
-def wall_crossing(r: np.ndarray, kind: np.ndarray, tank: dict | None) -> str | None:
-    """Which fluid particle, if any, is past a tank wall line below the wall top (or anywhere,
-    for a closed tank), described in words; None when every fluid particle is inside.
-
-    A particle that went over the top of an open tank and fell outside is past the line too:
-    either way the fluid has left the tank, which no scene here expects.
-    """
-    if tank is None:
-        return None
-    x0, y0 = tank["x0"], tank["y0"]
-    x1, y1 = x0 + tank["width"], y0 + tank["height"]
-    rf = r[kind == Kind.FLUID]
-    below_top = np.ones(len(rf), bool) if tank.get("closed") else rf[:, 1] < y1
-    sides = {
-        "left": (rf[:, 0] < x0) & below_top,
-        "right": (rf[:, 0] > x1) & below_top,
-        "bottom": rf[:, 1] < y0,
-    }
-    if tank.get("closed"):
-        sides["lid"] = rf[:, 1] > y1
-    for name, bad in sides.items():
-        if np.any(bad):
-            i = int(np.flatnonzero(kind == Kind.FLUID)[np.argmax(bad)])
-            return f"fluid particle {i} at ({r[i, 0]:.6g}, {r[i, 1]:.6g}) is past the {name} wall"
-    return None
-
-
-class CGWarning(UserWarning):
-    """A PCG solve missed its tolerance."""
 
 
 def _resolve_dtype(dtype: str):
@@ -80,32 +53,6 @@ def _resolve_dtype(dtype: str):
             "before building the simulation"
         )
     return jnp.float64 if dtype == "float64" else jnp.float32
-
-
-@dataclass
-class RunResult:
-    """What a run returns. time [s] (T,); probes name → (T,) [Pa]; info field → (T,)."""
-
-    time: np.ndarray
-    probes: dict
-    info: dict
-    state: SimState
-    wall_seconds: float
-    steps: int
-    path: str | None = None
-    cg_failures: int = 0
-    reallocations: int = 0
-    extra: dict = field(default_factory=dict)
-
-    @property
-    def steps_per_second(self) -> float:
-        return self.steps / self.wall_seconds if self.wall_seconds > 0 else float("nan")
-
-    def rmse(self, name: str, theory, t_min: float = 0.0) -> float:
-        """RMSE [Pa] of probe ``name`` against theory(t) over t ≥ t_min."""
-        sel = self.time >= t_min
-        err = self.probes[name][sel] - np.asarray(theory(self.time[sel]))
-        return float(np.sqrt(np.mean(err**2)))
 
 
 class Simulation:
@@ -194,7 +141,7 @@ class Simulation:
         return build_step(self, t_end=t_end)
 
     def chunk_fn(self, t_end: float, n_steps: int):
-        """Jitted ``(state, nbrs, params) -> (state, nbrs, infos, probes)`` over n_steps."""
+        """Jitted ``(state, nbrs, model) -> (state, nbrs, infos, probes)`` over n_steps."""
         key = (t_end, n_steps)
         if key not in self._chunks:
             step = self.make_step(t_end)
@@ -207,13 +154,14 @@ class Simulation:
 
     # -- what calibration and losses use (an Ensemble has the same three methods) ---------
 
-    def probe_history(self, params, *, n_steps: int, probe="wall") -> np.ndarray:
-        """Pressure history [Pa] of ``probe`` in a fixed-step run at ``params``: (n_steps,) for
+    def probe_history(self, model: Model, *, n_steps: int, probe="wall") -> np.ndarray:
+        """Pressure history [Pa] of ``probe`` in a fixed-step run of ``model`` (this
+        simulation's model with other parameter values, possibly traced): (n_steps,) for
         one probe name, (n_steps, P) for a sequence of P names. Raises RuntimeError if the
         neighbour list overflowed (then :meth:`grow_neighbour_capacity`)."""
         names = (probe,) if isinstance(probe, str) else tuple(probe)
         step = build_step(self, probes=names)
-        params = jax.tree_util.tree_map(lambda v: jnp.asarray(v, self.dtype), params)
+        params = self.as_traced(model)
 
         @jax.jit
         def run(p):
@@ -227,6 +175,15 @@ class Simulation:
                                "grow_neighbour_capacity() or raise capacity_multiplier")
         hist = np.asarray(hist)
         return hist[:, 0] if isinstance(probe, str) else hist
+
+    def as_traced(self, model: Model) -> Model:
+        """``model``'s parameters as arrays of this simulation's dtype, for the compiled step;
+        ``model`` must be this simulation's up to its parameters' values."""
+        if not self.model.same_scheme(model):
+            raise ValueError(f"model {model.name!r} ({model.describe()}) is not this "
+                             f"simulation's {self.model.name!r} ({self.model.describe()}) "
+                             "with other parameter values: build a Simulation for it")
+        return jax.tree_util.tree_map(lambda v: jnp.asarray(v, self.dtype), model)
 
     def probe_loss(self, target, **kwargs):
         """:func:`jisph.grad.make_probe_loss` for this simulation."""
@@ -262,10 +219,11 @@ class Simulation:
         progress: bool = True,
         on_cg_failure: str = "warn",
         state: SimState | None = None,
-        params=None,
+        model: Model | None = None,
         checkpoint=None,
         checkpoint_every: float | None = None,
         restart_from=None,
+        observers: Sequence[Observer] = (),
     ) -> RunResult:
         """Advance to ``t_end`` [s]; write ``out`` (HDF5) if given.
 
@@ -274,9 +232,13 @@ class Simulation:
         checkpoint: checkpoint file (HDF5) written at chunk boundaries every
         ``checkpoint_every`` wall-clock seconds (None: only at the end and when the run stops
         on an exception; 0: after every chunk). restart_from: continue the run checkpointed
-        there (state, neighbour list, params, counters; its run file is continued in place
-        unless ``out`` names another); use the checkpointed chunk_steps to continue bit for
-        bit, or :meth:`restart`, which does.
+        there (state, neighbour list, model parameters, counters; its run file is continued in
+        place unless ``out`` names another); use the checkpointed chunk_steps to continue bit
+        for bit, or :meth:`restart`, which does. model: this simulation's model with other
+        parameter values (e.g. a calibrated alpha_ds), validated as a new model would be
+        (default: the simulation's, or the checkpoint's). observers: more
+        :class:`~jisph.observers.Observer` s, told after the run file, the progress bar and
+        the checkpoints.
         """
         if not t_end > 0:
             raise ValueError(f"t_end = {t_end} must be > 0 (seconds)")
@@ -296,15 +258,68 @@ class Simulation:
             if state is not None:
                 raise ValueError("pass either state= or restart_from=, not both")
             resume = load_checkpoint(restart_from, self, chunk_steps=chunk_steps)
-            state, params = resume.state, resume.params if params is None else params
+            state, model = resume.state, resume.model if model is None else model
         state = self.initial_state() if state is None else state
-        params = self.model.params if params is None else params
-        params = jax.tree_util.tree_map(lambda v: jnp.asarray(v, self.dtype), params)
+        params = self.as_traced(self.model if model is None else model.validated())
         nbrs = self.nbrs if resume is None else resume.nbrs
-        names = [p.name for p in self.scene.probes]
+        counters = LoopCounters()
+        if resume is not None:
+            counters.cg_failures, counters.reallocations = resume.cg_failures, resume.reallocations
+        watch = self._observers(out, state, t_end, resume=resume, snapshot_every=snapshot_every,
+                                progress=progress, checkpoint=checkpoint,
+                                checkpoint_every=checkpoint_every, chunk_steps=chunk_steps,
+                                model=params) + list(observers)
+        records = RunRecords([p.name for p in self.scene.probes])
+        status = "error"
+        try:
+            for o in watch:
+                o.start(state, nbrs, counters)
+            while not finished(float(state.t), t_end, self.dtype):
+                new_state, new_nbrs, infos, pvals = self.chunk_fn(t_end, chunk_steps)(
+                    state, nbrs, params)
+                if bool(new_nbrs.did_buffer_overflow):
+                    nbrs = self._reallocate(state, nbrs, counters)
+                    continue  # redo the chunk with the larger list
+                infos = jax.tree_util.tree_map(np.asarray, infos)
+                active = infos.dt > 0
+                upto, error = check_chunk(self.search, self.scene, self.model.name, state,
+                                          new_state, infos, active, on_cg_failure=on_cg_failure,
+                                          counters=counters)
+                rows = records.add(infos, np.asarray(pvals), active, upto)
+                for o in watch:
+                    o.steps(*rows)
+                if error is not None:
+                    raise error
+                counters.steps += int(np.sum(active))
+                state, nbrs = new_state, new_nbrs
+                for o in watch:
+                    o.chunk(state, nbrs, rows[2], counters)
+                if not np.any(active):  # the step no longer advances: t is at t_end
+                    break
+            for o in watch:
+                o.complete(state, nbrs, counters)
+            status = "complete"
+        finally:
+            for o in watch:
+                o.close(status, counters)
+        self.nbrs = nbrs
+        return RunResult(
+            **records.result(), state=state, wall_seconds=_time.perf_counter() - counters.started,
+            steps=counters.steps, path=None if out is None else str(out),
+            cg_failures=counters.cg_failures, reallocations=counters.reallocations,
+        )
+
+    def _observers(self, out, state, t_end, *, resume, snapshot_every, progress, checkpoint,
+                   checkpoint_every, chunk_steps, model) -> list[Observer]:
+        """The run file, progress bar and checkpoints a run asked for, in that order."""
+        watch: list[Observer] = []
         writer = None if resume is None else resume.open_writer(out)
-        resumed_writer = writer is not None
-        if out is not None and writer is None:
+        run_file = None
+        every = snapshot_every if snapshot_every is not None else np.inf
+        if writer is not None:  # the checkpointed run's own file, continued
+            run_file = RunFile(writer, snapshot_every=snapshot_every,
+                               next_snapshot=resume.next_snapshot, fresh=False)
+        elif out is not None:
             from jisph.io import RunWriter
 
             writer = RunWriter(
@@ -316,192 +331,32 @@ class Simulation:
                     "dtype": self.dtype_name,
                     "config": json.dumps(self.config(t_end), default=repr),
                 },
-                probe_names=names,
+                probe_names=[p.name for p in self.scene.probes],
                 info_fields=StepInfo._fields,
                 particles=state.particles,
             )
-        bar = None
+            start = 0.0 if resume is None else float(state.t)
+            run_file = RunFile(writer, snapshot_every=snapshot_every, next_snapshot=start + every,
+                               fresh=True)
+        if run_file is not None:
+            watch.append(run_file)
         if progress:
-            from tqdm.auto import tqdm
+            watch.append(ProgressBar(t_end, self.scene.name))
+        if checkpoint is not None:
+            watch.append(Checkpointing(checkpoint, checkpoint_every, sim=self, t_end=t_end,
+                                       chunk_steps=chunk_steps, snapshot_every=snapshot_every,
+                                       model=model, run_file=run_file))
+        return watch
 
-            bar = tqdm(
-                total=float(t_end),
-                unit="s",
-                desc=self.scene.name,
-                bar_format="{l_bar}{bar}| {n:.4f}/{total:.4f} s [{elapsed}<{remaining}{postfix}]",
-            )
-        times, probe_rows, info_rows = [], [], []
-        cg_failures = 0
-        reallocations = 0
-        next_snap = 0.0
-        status = "error"
-        t0 = _time.perf_counter()
-        steps_done = 0
-        ckpt = None
-        try:
-            if writer is not None and not resumed_writer:
-                writer.snapshot(float(state.t), int(state.step), state.particles)
-                next_snap = snapshot_every if snapshot_every is not None else np.inf
-            if resume is not None:
-                cg_failures, reallocations = resume.cg_failures, resume.reallocations
-                next_snap = (
-                    resume.next_snapshot
-                    if resumed_writer
-                    else float(state.t) + (snapshot_every or np.inf)
-                )
-            def mark(force: bool = False) -> None:
-                ckpt.mark(state, nbrs, next_snapshot=next_snap, cg_failures=cg_failures,
-                          reallocations=reallocations, force=force)
-
-            if checkpoint is not None:
-                from jisph.checkpoint import Checkpointer
-
-                ckpt = Checkpointer(
-                    checkpoint,
-                    checkpoint_every,
-                    sim=self,
-                    t_end=t_end,
-                    chunk_steps=chunk_steps,
-                    snapshot_every=snapshot_every,
-                    params=params,
-                    writer=writer,
-                )
-                mark(force=True)
-            while not finished(float(state.t), t_end, self.dtype):
-                chunk = self.chunk_fn(t_end, chunk_steps)
-                new_state, new_nbrs, infos, pvals = chunk(state, nbrs, params)
-                if bool(new_nbrs.did_buffer_overflow):
-                    reallocations += 1
-                    if reallocations > 20:
-                        raise SimulationError(
-                            "neighbour list keeps overflowing after 20 reallocations "
-                            f"(capacity {self.search.capacity(nbrs)})"
-                        )
-                    # spare slots accumulate, so the capacity grows geometrically
-                    self._extra_capacity += max(4, int(0.25 * self.search.capacity(nbrs)))
-                    nbrs = self.search.allocate(
-                        state.particles.r, extra_capacity=self._extra_capacity
-                    )
-                    continue  # redo the chunk with the larger list
-                infos = jax.tree_util.tree_map(np.asarray, infos)
-                pvals = np.asarray(pvals)
-                active = infos.dt > 0
-                finite = infos.finite[active]
-                step0 = int(state.step)
-                if not np.all(finite):
-                    k = int(np.argmin(finite))
-                    bad_t = float(infos.t[active][k])
-                    self._record(writer, times, probe_rows, info_rows, infos, pvals, active, k)
-                    raise SimulationError(
-                        f"non-finite state at step {step0 + k + 1}, t = {bad_t:.6g} s "
-                        f"(model {self.model.name}); records up to the previous step are kept"
-                    )
-                failed = active & ~infos.cg_converged.astype(bool)
-                if np.any(failed):
-                    cg_failures += int(np.sum(failed))
-                    k = int(np.argmax(failed))
-                    msg = (
-                        f"PCG missed tol at step {step0 + k + 1}, t = {float(infos.t[k]):.6g} s: "
-                        f"{int(infos.cg_iters[k])} iterations, "
-                        f"residual {float(infos.cg_residual[k]):.3g}"
-                    )
-                    if on_cg_failure == "raise":
-                        self._record(
-                            writer, times, probe_rows, info_rows, infos, pvals, active, None
-                        )
-                        raise SimulationError(msg)
-                    warnings.warn(msg, CGWarning, stacklevel=2)
-                try:
-                    self.search.check_inside(
-                        np.asarray(new_state.particles.r),
-                        where=f" at step {int(new_state.step)}, t = {float(new_state.t):.6g} s",
-                    )
-                except DomainError as exc:
-                    self._record(writer, times, probe_rows, info_rows, infos, pvals, active, None)
-                    if np.any(failed):
-                        raise DomainError(
-                            f"{exc} — after {int(np.sum(failed))} failed PCG solve(s) in this "
-                            "chunk: the run has most likely blown up"
-                        ) from exc
-                    raise
-                crossed = wall_crossing(
-                    np.asarray(new_state.particles.r), self.scene.kind,
-                    self.scene.config.get("tank"),
-                )
-                if crossed is not None:
-                    self._record(writer, times, probe_rows, info_rows, infos, pvals, active, None)
-                    raise WallCrossingError(
-                        f"{crossed} at step {int(new_state.step)}, t = {float(new_state.t):.6g} s "
-                        f"(model {self.model.name}): the run has blown up; records up to this "
-                        "chunk are kept"
-                    )
-                self._record(writer, times, probe_rows, info_rows, infos, pvals, active, None)
-                steps_done += int(np.sum(active))
-                state, nbrs = new_state, new_nbrs
-                t_now = float(state.t)
-                if writer is not None and t_now >= next_snap - 1e-12:
-                    writer.snapshot(t_now, int(state.step), state.particles)
-                    next_snap += snapshot_every if snapshot_every is not None else np.inf
-                if bar is not None:
-                    el = _time.perf_counter() - t0
-                    bar.n = min(t_now, t_end)
-                    bar.set_postfix_str(
-                        f"{steps_done / el:.1f} steps/s, "
-                        f"CG {np.mean(infos.cg_iters[active]):.0f} it"
-                    )
-                if ckpt is not None:
-                    mark()
-                if not np.any(active):  # the step no longer advances: t is at t_end
-                    break
-            if writer is not None:
-                last = writer.f["snapshots/step"]
-                if last.shape[0] == 0 or int(last[-1]) != int(state.step):
-                    writer.snapshot(float(state.t), int(state.step), state.particles)
-            if ckpt is not None:
-                mark()
-            status = "complete"
-        finally:
-            if bar is not None:
-                bar.close()
-            if writer is not None:
-                writer.set_attr("cg_failures", cg_failures)
-                writer.set_attr("neighbour_reallocations", reallocations)
-                writer.close(status)
-            if ckpt is not None:
-                ckpt.finish(status)
-        self.nbrs = nbrs
-        wall = _time.perf_counter() - t0
-        info = {
-            k: np.concatenate([r[k] for r in info_rows]) if info_rows else np.zeros(0)
-            for k in StepInfo._fields
-        }
-        probes = {
-            n_: np.concatenate([r[:, i] for r in probe_rows]) if probe_rows else np.zeros(0)
-            for i, n_ in enumerate(names)
-        }
-        return RunResult(
-            time=np.concatenate(times) if times else np.zeros(0),
-            probes=probes,
-            info=info,
-            state=state,
-            wall_seconds=wall,
-            steps=steps_done,
-            path=None if out is None else str(out),
-            cg_failures=cg_failures,
-            reallocations=reallocations,
-        )
-
-    @staticmethod
-    def _record(writer, times, probe_rows, info_rows, infos, pvals, active, upto):
-        sel = np.flatnonzero(active)
-        if upto is not None:
-            sel = sel[:upto]
-        row = {k: np.asarray(getattr(infos, k))[sel] for k in StepInfo._fields}
-        times.append(row["t"])
-        probe_rows.append(pvals[sel])
-        info_rows.append(row)
-        if writer is not None and len(sel):
-            writer.append_steps(row["t"], pvals[sel], row)
+    def _reallocate(self, state, nbrs, counters: LoopCounters):
+        """A larger neighbour list after an overflow (spare slots accumulate, so the capacity
+        grows geometrically); SimulationError after 20 in one run."""
+        counters.reallocations += 1
+        if counters.reallocations > 20:
+            raise SimulationError("neighbour list keeps overflowing after 20 reallocations "
+                                  f"(capacity {self.search.capacity(nbrs)})")
+        self._extra_capacity += max(4, int(0.25 * self.search.capacity(nbrs)))
+        return self.search.allocate(state.particles.r, extra_capacity=self._extra_capacity)
 
     def config(self, t_end: float | None = None) -> dict:
         """Everything that defines the run, for the HDF5 attributes."""

@@ -6,16 +6,13 @@ compiled once, advances all of them: ``vmap`` over the member axis of the state 
 neighbour lists.
 
 Neighbour lists. jax-md lists carry static fields (capacity, cell-list function), so every
-member must use lists derived from one *template*: it is allocated on the host for the worst
-member (the largest neighbour and cell occupancy over the batch) and each member's own list is
-then built from it inside jit. Under ``vmap`` the ``lax.cond`` that lets jax-md skip a rebuild
-becomes a select that rebuilds on every call (0.31 s vs 0.0025 s for 4 layouts in the notes).
-The step therefore gets a ``neighbour_update`` that first asks, for the whole (local) batch,
-whether *any* member has moved more than half the skin — a ``lax.pmax`` over the vmapped axis,
-i.e. an unbatched scalar, so the ``lax.cond`` on it stays a real branch — and only then calls
-jax-md's update, which inside the branch still decides per member. Each member therefore
-rebuilds exactly when it would alone, and its result equals the single run to round-off.
-An overflow of the shared capacity in any member (checked on the host after every chunk)
+member uses lists derived from one *template*, allocated for the worst member
+(:meth:`~jisph.neighbours.NeighbourSearch.allocate_shared`) and rebuilt per member inside jit.
+Under ``vmap`` jax-md's rebuild ``lax.cond`` becomes a select that rebuilds on every call, so
+the step gets :meth:`~jisph.neighbours.NeighbourSearch.batch_update`: a ``lax.pmax`` over the
+member axis asks whether *any* member moved more than half the skin, an unbatched scalar that
+keeps the ``lax.cond`` a real branch; inside it jax-md still decides per member, so each member
+rebuilds exactly when it would alone. An overflow of the shared capacity in any member
 reallocates the template for all members and redoes the chunk.
 
 Calibration over layouts. :meth:`Ensemble.probe_loss` is the differentiable ensemble-mean
@@ -46,69 +43,35 @@ from __future__ import annotations
 import math
 import time as _time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 from functools import partial
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax import lax
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from jisph.driver import RunResult, Simulation, SimulationError
-from jisph.grad import LossAux, ProbeLoss, step_times
-from jisph.model import MODEL1, Model, ModelParams
+from jisph.driver import Simulation
+from jisph.grad import ProbeLoss, loss_window, window_loss
+from jisph.model import MODEL1, Model
+from jisph.observers import LoopCounters
+from jisph.results import (
+    EnsembleResult,
+    RunRecords,
+    RunResult,
+    SimulationError,
+    check_chunk,
+    default_metric,
+)
 from jisph.rollout import build_step, rollout
 from jisph.scenes.builder import Scene
-from jisph.state import SimState, StepInfo
+from jisph.state import SimState
 from jisph.timecontrol import finished
 
 AXIS = "batch"  # mesh axis the members are split over
 MEMBER = "member"  # vmap axis inside one device's slice
 
 __all__ = ["AXIS", "MEMBER", "Ensemble", "EnsembleResult", "default_metric"]
-
-
-def default_metric(scene: Scene, res: RunResult) -> dict[str, float]:
-    """RMSE [Pa] of every probe that has a theory in ``scene.theory``."""
-    return {f"rmse_{name}": res.rmse(name, fn) for name, fn in scene.theory.items()
-            if name in res.probes}
-
-
-@dataclass
-class EnsembleResult:
-    """An ensemble run: one :class:`~jisph.driver.RunResult` per member, and the metrics.
-
-    metrics: name → (B,) values over the members; mean/std: name → the mean and the standard
-    deviation (ddof = 1; 0 for one member) over the members; wall_seconds: the whole run,
-    compile included; compile_seconds: of that, the first chunk's (compile + run).
-    """
-
-    members: list[RunResult]
-    metrics: dict[str, np.ndarray]
-    wall_seconds: float
-    steps: int
-    reallocations: int = 0
-    compile_seconds: float = 0.0
-    extra: dict = field(default_factory=dict)
-
-    @property
-    def mean(self) -> dict[str, float]:
-        return {k: float(np.mean(v)) for k, v in self.metrics.items()}
-
-    @property
-    def std(self) -> dict[str, float]:
-        return {k: float(np.std(v, ddof=1)) if len(v) > 1 else 0.0
-                for k, v in self.metrics.items()}
-
-    def summary(self) -> str:
-        """One line per metric: ``name: mean ± std (min … max) over B members``."""
-        lines = []
-        for k, v in self.metrics.items():
-            lines.append(f"{k}: {self.mean[k]:.4g} ± {self.std[k]:.3g} "
-                         f"({np.min(v):.4g} … {np.max(v):.4g}) over {len(v)} members")
-        return "\n".join(lines)
 
 
 def _same_statics(a: Scene, b: Scene) -> str | None:
@@ -177,7 +140,6 @@ class Ensemble:
         self.padded_size = n_dev * math.ceil(self.size / n_dev)
         pad = [self.sims[-1]] * (self.padded_size - self.size)
         self._members = self.sims + pad
-        self._threshold_sq = (0.99 * 0.5 * self.search.skin) ** 2
         self._extra = 0
         self.template = self._allocate_template()
         self.nbrs = None  # the batched lists at the end of the last run
@@ -223,31 +185,18 @@ class Ensemble:
         self.template = self._allocate_template()
 
     def _allocate_template(self, positions: Sequence | None = None):
-        """A host-allocated list whose capacities cover every member (plus ``self._extra``)."""
+        """The shared list: it covers every member (plus ``self._extra`` slots)."""
         if positions is None:  # the members' own lists were allocated by their Simulation
-            rs = [np.asarray(m.particles.r) for m in self.sims]
-            lists = [m.nbrs for m in self.sims]
-        else:
-            rs = list(positions)
-            lists = [self.search.allocate(jnp.asarray(r, self.dtype)) for r in rs]
-        occ = [nb.max_occupancy for nb in lists]
-        cells = [nb.cell_list_capacity or 0 for nb in lists]
-        t = int(np.argmax(occ))
-        need = max(max(occ) - occ[t], max(cells) - cells[t], 0) + self._extra
-        return self.search.allocate(jnp.asarray(rs[t], self.dtype), extra_capacity=need)
+            return self.search.allocate_shared([m.particles.r for m in self.sims],
+                                               [m.nbrs for m in self.sims], self._extra)
+        return self.search.allocate_shared([jnp.asarray(r, self.dtype) for r in positions],
+                                           extra=self._extra)
 
     def _member_lists(self, template, r_batch):
-        """Each member's own list, built from the template inside jit (batched over B)."""
-        stale = template.set(reference_position=jnp.full_like(template.reference_position,
-                                                               jnp.inf))
-        return jax.vmap(lambda r: stale.update(self.search.shift(r)))(r_batch)
+        return self.search.batch_lists(template, r_batch)
 
     def _neighbour_update(self, r, nbrs):
-        """Rebuild-or-not decided once for the batch (a pmax over the vmapped axis)."""
-        shifted = self.search.shift(r)
-        d2 = jnp.max(jnp.sum((shifted - nbrs.reference_position) ** 2, axis=-1))
-        need = lax.pmax((d2 > self._threshold_sq).astype(jnp.int32), MEMBER) > 0
-        return lax.cond(need, lambda nb: nb.update(shifted), lambda nb: nb, nbrs)
+        return self.search.batch_update(r, nbrs, MEMBER)
 
     # -- compiled chunk --------------------------------------------------------------------
 
@@ -310,14 +259,14 @@ class Ensemble:
 
         return run
 
-    def probe_history(self, params: ModelParams, *, n_steps: int,
+    def probe_history(self, model: Model, *, n_steps: int,
                       probe: str | Sequence[str] = "wall") -> np.ndarray:
         """(B, n_steps) pressure history [Pa] of ``probe`` per member ((B, n_steps, P) for a
-        sequence of P probe names), at ``params``, fixed time step, one device."""
+        sequence of P probe names), for ``model`` (the ensemble's with other parameter
+        values), fixed time step, one device."""
         names = (probe,) if isinstance(probe, str) else tuple(probe)
         run = self._rollout_fn(names, n_steps, 0)
-        params = jax.tree_util.tree_map(lambda v: jnp.asarray(v, self.dtype), params)
-        _, nb, _, pv = jax.jit(run)(params)
+        _, nb, _, pv = jax.jit(run)(self.sim.as_traced(model))
         if bool(np.any(np.asarray(nb.did_buffer_overflow))):
             raise RuntimeError("shared neighbour list overflowed: set_extra_capacity(more)")
         pv = np.asarray(pv)
@@ -340,55 +289,10 @@ class Ensemble:
         A loss averaged over layouts is what a calibration on irregular layouts should fit
         (one layout is one sample), and it is smoother in α_ds than any single member's.
         """
-        dt = self.sim.scene.physics.dt
-        if dt is None:
-            raise ValueError("probe_loss needs a fixed time step (scene built with dt=...)")
-        single = isinstance(probe, str)
-        names = (probe,) if single else tuple(probe)
-        known = [p.name for p in self.scenes[0].probes]
-        missing = [p for p in names if p not in known]
-        if not names or missing:
-            raise ValueError(f"probe = {missing or probe!r} not among the scene's probes {known}")
-        n_steps, b, k = int(n_steps), self.size, len(names)
-        times = step_times(dt, n_steps)
-        tgt = np.asarray(target(times) if callable(target) else target, dtype=np.float64)
-        if single and tgt.ndim >= 1 and tgt.shape[-1] == n_steps:
-            tgt = tgt[..., None]
-        if tgt.shape == (n_steps,):
-            tgt = tgt[:, None]
-        if tgt.shape in ((n_steps, 1), (n_steps, k)):
-            tgt = np.broadcast_to(tgt, (b, n_steps, k))
-        elif tgt.shape == (b, n_steps, 1):
-            tgt = np.broadcast_to(tgt, (b, n_steps, k))
-        if tgt.shape != (b, n_steps, k):
-            raise ValueError(f"target has shape {tgt.shape}; expected (n_steps,), "
-                             f"(n_steps, P), (B, n_steps) or (B, n_steps, P) with "
-                             f"B = {b}, n_steps = {n_steps}, P = {k}")
-        w = (times >= t_min - 1e-12 * dt).astype(np.float64)
-        if not np.any(w):
-            raise ValueError(f"t_min = {t_min} s leaves no step in the window")
-        w = w / (w.sum() * k * b)
-        run = self._rollout_fn(names, n_steps, checkpoint_every)
-        tgt_j = jnp.asarray(tgt, self.dtype)
-        w_j = jnp.asarray(w, self.dtype)
-        dtype = self.dtype
-
-        def fn(params):
-            params = jax.tree_util.tree_map(lambda v: jnp.asarray(v, dtype), params)
-            _, nb, infos, pv = run(params)
-            loss = jnp.sum(w_j[None, :, None] * (pv - tgt_j) ** 2)
-            aux = LossAux(
-                probe=pv[..., 0] if single else pv,
-                t=infos.t[0],
-                overflow=jnp.any(nb.did_buffer_overflow.astype(bool)),
-                cg_converged=jnp.all(infos.cg_converged),
-                ds_active_fraction=jnp.mean(infos.ds_active_fraction, axis=0),
-            )
-            return loss, aux
-
-        tgt_out = tgt[..., 0] if single else tgt
-        return ProbeLoss(fn=fn, times=times, target=np.asarray(tgt_out), weights=w,
-                         probe=probe if single else names)
+        names, _, times, tgt, w = loss_window(self.scenes[0], target, n_steps=n_steps,
+                                              probe=probe, t_min=t_min, batch=self.size)
+        run = self._rollout_fn(names, len(times), checkpoint_every)
+        return window_loss(run, times, tgt, w, dtype=self.dtype, probe=probe, names=names)
 
     # -- running ---------------------------------------------------------------------------
 
@@ -397,33 +301,34 @@ class Ensemble:
         t_end: float,
         *,
         chunk_steps: int = 50,
-        params: ModelParams | None = None,
+        model: Model | None = None,
+        on_cg_failure: str = "warn",
         metric: Callable[[Scene, RunResult], dict[str, float]] = default_metric,
     ) -> EnsembleResult:
         """Advance every member to ``t_end`` [s]; metrics per member and over the batch.
 
-        chunk_steps: steps per jitted chunk (host checks in between); params: shared model
-        parameters (default the model's); metric(scene, member RunResult) → name → value.
-        A member whose state turns non-finite raises SimulationError naming it and the time.
+        chunk_steps: steps per jitted chunk (host checks in between); model: the ensemble's
+        model with other parameter values, shared by every member (default the ensemble's);
+        metric(scene, member RunResult) → name → value. Each member is checked as a single
+        run is (:func:`jisph.results.check_chunk`: non-finite state, PCG failures, as
+        on_cg_failure says, the search box, the tank walls); a failing member stops the
+        ensemble with the error, named by its index.
         """
         if not t_end > 0:
             raise ValueError(f"t_end = {t_end} must be > 0 (seconds)")
+        if on_cg_failure not in ("warn", "raise"):
+            raise ValueError(f"on_cg_failure = {on_cg_failure!r} is not one of warn, raise")
         lim = self.scenes[0].t_limit
         if lim is not None and t_end >= lim[0]:
             raise ValueError(f"t_end = {t_end} must be < {lim[0]} s for this scene: {lim[1]}")
-        params = self.model.params if params is None else params
-        params = jax.tree_util.tree_map(lambda v: jnp.asarray(v, self.dtype), params)
+        params = self.sim.as_traced(self.model if model is None else model.validated())
         b_real = self.size
         host_state = self._fetch(self.initial_state())
         state = self._place(host_state)
         template = self.template
         nbrs = self._place_lists(template, host_state.particles.r)
-        names = [p.name for p in self.scenes[0].probes]
-        times = [[] for _ in range(b_real)]
-        probes = [[] for _ in range(b_real)]
-        infos_rec = [[] for _ in range(b_real)]
-        reallocations = 0
-        steps = 0
+        records = [RunRecords([p.name for p in self.scenes[0].probes]) for _ in range(b_real)]
+        counters = LoopCounters()
         compile_s = 0.0
         t0 = _time.perf_counter()
         while True:
@@ -438,8 +343,8 @@ class Ensemble:
             if not compile_s:
                 compile_s = _time.perf_counter() - tc
             if np.any(overflow):
-                reallocations += 1
-                if reallocations > 20:
+                counters.reallocations += 1
+                if counters.reallocations > 20:
                     raise SimulationError("shared neighbour list keeps overflowing")
                 host_state = self._fetch(state)
                 self._extra += max(4, int(0.25 * template.max_occupancy))
@@ -447,39 +352,32 @@ class Ensemble:
                 self.template = template
                 nbrs = self._place_lists(template, host_state.particles.r)
                 continue  # redo the chunk for everyone with the larger capacity
-            infos = self._fetch(infos)
-            pvals = self._fetch(pvals)
+            infos, pvals = self._fetch(infos), self._fetch(pvals)
+            old_host, new_host = self._fetch(state), self._fetch(new_state)
             for b in range(b_real):
-                active = infos.dt[b] > 0
-                fin = infos.finite[b][active]
-                sel = np.flatnonzero(active)
-                if not np.all(fin):
-                    k = int(np.argmin(fin))
-                    raise SimulationError(
-                        f"member {b}: non-finite state at t = {float(infos.t[b][sel[k]]):.6g} s"
-                    )
-                times[b].append(infos.t[b][sel])
-                probes[b].append(pvals[b][sel])
-                infos_rec[b].append({k_: np.asarray(getattr(infos, k_)[b])[sel]
-                                     for k_ in StepInfo._fields})
-                steps += len(sel)
+                info_b = jax.tree_util.tree_map(lambda x, b=b: x[b], infos)
+                active = info_b.dt > 0
+                upto, error = check_chunk(
+                    self.search, self.scenes[b], self.model.name,
+                    jax.tree_util.tree_map(lambda x, b=b: x[b], old_host),
+                    jax.tree_util.tree_map(lambda x, b=b: x[b], new_host),
+                    info_b, active, on_cg_failure=on_cg_failure, counters=counters,
+                )
+                records[b].add(info_b, pvals[b], active, upto)
+                if error is not None:
+                    raise type(error)(f"member {b}: {error}") from error
+                counters.steps += int(np.sum(active))
             state, nbrs = new_state, new_nbrs
             if not np.any(infos.dt[:b_real] > 0):  # no member advances: all are at t_end
                 break
         wall = _time.perf_counter() - t0
         self.nbrs = nbrs
         final = self._fetch(state)
-        members = []
-        for b in range(b_real):
-            tb = np.concatenate(times[b]) if times[b] else np.zeros(0)
-            pb = np.concatenate(probes[b]) if probes[b] else np.zeros((0, len(names)))
-            ib = {k: np.concatenate([r[k] for r in infos_rec[b]]) if infos_rec[b] else np.zeros(0)
-                  for k in StepInfo._fields}
-            st_b = jax.tree_util.tree_map(lambda x, b=b: x[b], final)
-            members.append(RunResult(
-                time=tb, probes={n: pb[:, i] for i, n in enumerate(names)}, info=ib,
-                state=st_b, wall_seconds=wall, steps=len(tb),
-            ))
+        members = [
+            RunResult(**rec.result(), state=jax.tree_util.tree_map(lambda x, b=b: x[b], final),
+                      wall_seconds=wall, steps=len(rec.result()["time"]))
+            for b, rec in enumerate(records)
+        ]
         keys: list[str] = []
         rows = []
         for b, res in enumerate(members):
@@ -488,8 +386,8 @@ class Ensemble:
             keys += [k for k in row if k not in keys]
         metrics = {k: np.asarray([r.get(k, np.nan) for r in rows], float) for k in keys}
         return EnsembleResult(
-            members=members, metrics=metrics, wall_seconds=wall, steps=steps,
-            reallocations=reallocations, compile_seconds=compile_s,
+            members=members, metrics=metrics, wall_seconds=wall, steps=counters.steps,
+            reallocations=counters.reallocations, compile_seconds=compile_s,
             extra={"devices": len(self.devices), "padded_size": self.padded_size,
                    "capacity": int(template.max_occupancy)},
         )

@@ -18,7 +18,7 @@ What is differentiable, and what is not:
   in the loss. Central differences must not straddle one (see tests/test_grad.py).
 - ``beta`` (free-surface threshold) enters only through comparisons ρ < βρ0: its AD
   derivative is exactly 0, and the true loss is piecewise constant (a jump each time a
-  particle changes surface status). It is carried in :class:`~jisph.model.ModelParams` for
+  particle changes surface status). It is a leaf of :class:`~jisph.model.Model` for
   uniformity, not for fitting.
 - The neighbour list (cutoff, box) passes through ``stop_gradient`` inside jax-md: a
   parameter that should move the support must enter the kernel, not the list.
@@ -37,7 +37,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from jisph.model import ModelParams
+from jisph.model import PARAMETERS, Model
 from jisph.rollout import build_step, rollout
 from jisph.scenes.builder import Scene
 from jisph.state import SimState
@@ -104,7 +104,7 @@ class LossAux(NamedTuple):
 class ProbeLoss(NamedTuple):
     """A probe loss and what it was built from (see :func:`make_probe_loss`)."""
 
-    fn: Callable[[ModelParams], tuple[Array, LossAux]]
+    fn: Callable[[Model], tuple[Array, LossAux]]
     times: np.ndarray
     target: np.ndarray
     weights: np.ndarray
@@ -137,58 +137,88 @@ def make_probe_loss(
     for ``jax.value_and_grad(fn, has_aux=True)``. It does not check the overflow flag: the
     caller must (``aux.overflow``).
     """
-    dt = sim.scene.physics.dt
+    t0 = 0.0 if state is None else float(state.t)
+    names, _, times, tgt, w = loss_window(sim.scene, target, n_steps=n_steps, probe=probe,
+                                               t_min=t_min, t0=t0)
+    step = build_step(sim, probes=names)
+    state0 = sim.initial_state() if state is None else state
+    nbrs0 = sim.nbrs if nbrs is None else nbrs
+
+    def run(params):
+        return rollout(step, state0, nbrs0, params, len(times),
+                       checkpoint_every=checkpoint_every)
+
+    return window_loss(run, times, tgt, w, dtype=sim.dtype, probe=probe, names=names)
+
+
+def loss_window(scene: Scene, target, *, n_steps: int, probe, t_min: float, t0: float = 0.0,
+                batch: int | None = None):
+    """What a probe loss compares: (probe names, one probe?, step times [s], target [Pa] as
+    (n_steps, P), or (B, n_steps, P) for a ``batch`` of B members, step weights (n_steps,)).
+
+    target: t [s] → p [Pa], or pressures [Pa] of shape (n_steps,), (n_steps, P), and for a
+    batch also (B, n_steps) or (B, n_steps, P). The weights average over the steps with
+    t ≥ t_min, the probes and the members.
+    """
+    dt = scene.physics.dt
     if dt is None:
         raise ValueError(
-            "make_probe_loss needs a fixed time step (scene built with dt=...): with the "
+            "a probe loss needs a fixed time step (scene built with dt=...): with the "
             "adaptive step the probe times would depend on the parameters"
         )
-    probes = (probe,) if isinstance(probe, str) else tuple(probe)
-    names = [p.name for p in sim.scene.probes]
-    missing = [p for p in probes if p not in names]
-    if not probes or missing:
-        raise ValueError(f"probe = {missing or probe!r} not among the scene's probes {names}")
-    n_steps = int(n_steps)
-    t0 = 0.0 if state is None else float(state.t)
-    times = step_times(dt, n_steps, t0)
-    if callable(target):
-        tgt = np.asarray(target(times), dtype=np.float64)
-    else:
-        tgt = np.asarray(target, dtype=np.float64)
-    if tgt.shape == (n_steps,):
-        tgt = np.repeat(tgt[:, None], len(probes), axis=1)
-    if tgt.shape != (n_steps, len(probes)):
-        raise ValueError(f"target has shape {tgt.shape}, expected ({n_steps},) or "
-                         f"({n_steps}, {len(probes)})")
+    single = isinstance(probe, str)
+    names = (probe,) if single else tuple(probe)
+    known = [p.name for p in scene.probes]
+    missing = [p for p in names if p not in known]
+    if not names or missing:
+        raise ValueError(f"probe = {missing or probe!r} not among the scene's probes {known}")
+    n, k = int(n_steps), len(names)
+    times = step_times(dt, n, t0)
+    tgt = np.asarray(target(times) if callable(target) else target, dtype=np.float64)
+    if single and tgt.ndim >= 1 and tgt.shape[-1] == n:
+        tgt = tgt[..., None]
+    if tgt.shape == (n,):
+        tgt = tgt[:, None]
+    shape = (n, k) if batch is None else (batch, n, k)
+    if tgt.shape in ((n, 1), (n, k)) or (batch is not None and tgt.shape == (batch, n, 1)):
+        tgt = np.broadcast_to(tgt, shape)
+    if tgt.shape != shape:
+        allowed = f"({n},) or ({n}, {k})" + ("" if batch is None else
+                                             f", ({batch}, {n}) or ({batch}, {n}, {k})")
+        raise ValueError(f"target has shape {tgt.shape}; expected {allowed} (n_steps = {n}, "
+                         f"P = {k} probes" + ("" if batch is None else f", B = {batch}") + ")")
     w = (times >= t_min - 1e-12 * dt).astype(np.float64)
     if not np.any(w):
         raise ValueError(f"t_min = {t_min} s leaves no step in the window (t ≤ {times[-1]:.4g} s)")
-    w = w / (w.sum() * len(probes))
-    step = build_step(sim, probes=probes)
-    state0 = sim.initial_state() if state is None else state
-    nbrs0 = sim.nbrs if nbrs is None else nbrs
-    dtype = sim.dtype
+    w = w / (w.sum() * k * (1 if batch is None else batch))
+    return names, single, times, tgt, w
+
+
+def window_loss(run: Callable, times: np.ndarray, tgt: np.ndarray, w: np.ndarray, *, dtype,
+                probe, names: tuple[str, ...]) -> ProbeLoss:
+    """The :class:`ProbeLoss` of ``run(model) -> (state, nbrs, infos, probe values)`` (one
+    rollout, or a vmapped batch of them: then every output has a leading member axis) against
+    the target of :func:`loss_window`."""
+    batched = tgt.ndim == 3
+    single = isinstance(probe, str)
     tgt_j = jnp.asarray(tgt, dtype)
     w_j = jnp.asarray(w, dtype)
-    single = isinstance(probe, str)
 
-    def fn(params: ModelParams):
+    def fn(params: Model):
         params = jax.tree_util.tree_map(lambda v: jnp.asarray(v, dtype), params)
-        _, nb, infos, pvals = rollout(
-            step, state0, nbrs0, params, n_steps, checkpoint_every=checkpoint_every
-        )
-        loss = jnp.sum(w_j[:, None] * (pvals - tgt_j) ** 2)
+        _, nb, infos, pv = run(params)
         aux = LossAux(
-            probe=pvals[:, 0] if single else pvals,
-            t=infos.t,
-            overflow=nb.did_buffer_overflow.astype(bool),
+            probe=pv[..., 0] if single else pv,
+            t=infos.t[0] if batched else infos.t,
+            overflow=jnp.any(nb.did_buffer_overflow.astype(bool)),
             cg_converged=jnp.all(infos.cg_converged),
-            ds_active_fraction=infos.ds_active_fraction,
+            ds_active_fraction=(jnp.mean(infos.ds_active_fraction, axis=0) if batched
+                                else infos.ds_active_fraction),
         )
-        return loss, aux
+        return jnp.sum(w_j[:, None] * (pv - tgt_j) ** 2), aux
 
-    return ProbeLoss(fn=fn, times=times, target=tgt[:, 0] if single else tgt, weights=w,
-                     probe=probe if single else probes)
+    return ProbeLoss(fn=fn, times=times, target=np.asarray(tgt[..., 0] if single else tgt),
+                     weights=w, probe=probe if single else names)
 
 
 def with_particle_probes(scene: Scene, indices, prefix: str = "p") -> tuple[Scene, tuple]:
@@ -210,8 +240,8 @@ def with_particle_probes(scene: Scene, indices, prefix: str = "p") -> tuple[Scen
 
 
 def central_difference(
-    f: Callable[[ModelParams], Array],
-    params: ModelParams,
+    f: Callable[[Model], Array],
+    params: Model,
     field: str,
     eps: float,
 ) -> float:
@@ -226,7 +256,9 @@ def central_difference(
         out = f(p)
         return float(out[0] if isinstance(out, tuple) else out)
 
-    base = float(getattr(params, field))
-    plus = value(params._replace(**{field: base + eps}))
-    minus = value(params._replace(**{field: base - eps}))
+    if field not in PARAMETERS:
+        raise ValueError(f"field = {field!r} is not one of the model's parameters {PARAMETERS}")
+    base = float(dict(zip(PARAMETERS, jax.tree_util.tree_leaves(params), strict=True))[field])
+    plus = value(params.with_values(**{field: base + eps}))
+    minus = value(params.with_values(**{field: base - eps}))
     return (plus - minus) / (2.0 * eps)

@@ -1,4 +1,4 @@
-"""Run files (HDF5, h5py), their XDMF sidecar for ParaView, and JSON run configurations.
+"""Run files (HDF5, h5py); their XDMF sidecar for ParaView is written by :mod:`jisph.xdmf`.
 
 HDF5 layout (format ``jisph-run/1``)::
 
@@ -37,7 +37,7 @@ from typing import Any
 
 import h5py
 import numpy as np
-from numpy.typing import ArrayLike, DTypeLike
+from numpy.typing import ArrayLike
 
 #: A file path.
 PathLike = str | os.PathLike
@@ -234,6 +234,8 @@ class RunWriter:
             return None
         s = self.f["snapshots"]
         times = s["time"][()]
+        from jisph.xdmf import xdmf_text
+
         text = xdmf_text(
             self.path.name, times, n=int(s["p"].shape[1]),
             shapes={k: s[k].shape for k in _SNAP_FIELDS},
@@ -254,101 +256,6 @@ class RunWriter:
             for k, v in self._attrs.items():
                 f.attrs[k] = v
             f.attrs["status"] = status
-
-
-_XDMF_TYPES = {"f": "Float", "i": "Int", "u": "UInt"}
-
-
-def _dtype_attrs(dtype) -> str:
-    dt = np.dtype(dtype)
-    nt = _XDMF_TYPES[dt.kind]
-    if dt.kind == "u" and dt.itemsize == 1:
-        nt = "UChar"
-    return f'NumberType="{nt}" Precision="{dt.itemsize}"'
-
-
-_SNAP_DTYPES = {"r": "f8", "u": "f8", "p": "f8", "rho": "f8", "surface": "u1"}
-
-
-def xdmf_text(h5_name: str, times: ArrayLike, *, n: int, shapes: dict | None = None,
-              kind_dtype: DTypeLike = "i4") -> str:
-    """XDMF 3 text for the snapshots of run file ``h5_name`` (a path relative to the XDMF file).
-
-    times: snapshot times [s] (S,); n: particle count. One Polyvertex grid per snapshot,
-    geometry /snapshots/r (XY), attributes p [Pa], rho [kg/m³], u [m/s], surface, kind.
-    """
-    times = np.asarray(times, dtype=np.float64)
-    s_count = len(times)
-    shapes = shapes or {}
-
-    def slab(field: str, k: int, comps: int) -> str:
-        full = shapes.get(field, (s_count, n, comps) if comps > 1 else (s_count, n))
-        full = (s_count, *full[1:])
-        dims = " ".join(str(d) for d in full)
-        sel_dims = f"{n} {comps}" if comps > 1 else f"{n}"
-        if comps > 1:
-            start, stride, count = f"{k} 0 0", "1 1 1", f"1 {n} {comps}"
-        else:
-            start, stride, count = f"{k} 0", "1 1", f"1 {n}"
-        rank = len(full)
-        return (
-            f'<DataItem ItemType="HyperSlab" Dimensions="{sel_dims}" Type="HyperSlab">\n'
-            f'          <DataItem Dimensions="3 {rank}" Format="XML">'
-            f"{start} {stride} {count}</DataItem>\n"
-            f'          <DataItem Dimensions="{dims}" {_dtype_attrs(_SNAP_DTYPES[field])} '
-            f'Format="HDF">{h5_name}:/snapshots/{field}</DataItem>\n'
-            "        </DataItem>"
-        )
-
-    grids = []
-    for k, t in enumerate(times):
-        attrs = []
-        for name, comps, atype in (("p", 1, "Scalar"), ("rho", 1, "Scalar"),
-                                   ("u", 2, "Vector"), ("surface", 1, "Scalar")):
-            attrs.append(
-                f'      <Attribute Name="{name}" AttributeType="{atype}" Center="Node">\n'
-                f"        {slab(name, k, comps)}\n      </Attribute>"
-            )
-        attrs.append(
-            '      <Attribute Name="kind" AttributeType="Scalar" Center="Node">\n'
-            f'        <DataItem Dimensions="{n}" {_dtype_attrs(kind_dtype)} Format="HDF">'
-            f"{h5_name}:/particles/kind</DataItem>\n      </Attribute>"
-        )
-        grids.append(
-            f'    <Grid Name="snapshot_{k:05d}" GridType="Uniform">\n'
-            f'      <Time Value="{float(t)!r}"/>\n'
-            f'      <Topology TopologyType="Polyvertex" NumberOfElements="{n}" '
-            'NodesPerElement="1"/>\n'
-            f'      <Geometry GeometryType="XY">\n        {slab("r", k, 2)}\n      </Geometry>\n'
-            + "\n".join(attrs) + "\n    </Grid>"
-        )
-    return (
-        '<?xml version="1.0" ?>\n'
-        '<Xdmf xmlns:xi="http://www.w3.org/2001/XInclude" Version="3.0">\n'
-        "  <Domain>\n"
-        '  <Grid Name="particles" GridType="Collection" CollectionType="Temporal">\n'
-        + "\n".join(grids)
-        + ("\n" if grids else "")
-        + "  </Grid>\n  </Domain>\n</Xdmf>\n"
-    )
-
-
-def write_xdmf(run_path: PathLike, xdmf_path: PathLike | None = None) -> Path:
-    """(Re)write the XDMF sidecar of an existing run file; returns its path.
-
-    xdmf_path defaults to the run file with suffix ``.xdmf``. Only committed snapshots are listed.
-    """
-    run_path = Path(run_path)
-    run = load(run_path)
-    xdmf_path = Path(xdmf_path) if xdmf_path is not None else run_path.with_suffix(".xdmf")
-    snaps = run["snapshots"]
-    n = int(run["particles"]["kind"].shape[0])
-    shapes = {k: snaps[k].shape for k in _SNAP_FIELDS}
-    rel = os.path.relpath(run_path.resolve(), xdmf_path.resolve().parent)
-    text = xdmf_text(rel, snaps["time"], n=n, shapes=shapes,
-                     kind_dtype=run["particles"]["kind"].dtype)
-    _atomic_write_text(xdmf_path, text)
-    return xdmf_path
 
 
 def recover(path: PathLike) -> Path:
@@ -435,54 +342,3 @@ def load(path: PathLike) -> dict:
 
 
 # --------------------------------------------------------------------------- run configs
-
-#: Keys of a JSON run configuration and their types (``jisph run --config FILE``).
-CONFIG_KEYS: dict[str, tuple[type, ...]] = {
-    "scene": (str,),
-    "model": (str, dict),
-    "dx": (float, int),
-    "t_end": (float, int),
-    "dtype": (str,),
-    "out": (str,),
-    "case": (str,),
-    "width": (float, int),
-    "depth": (float, int),
-    "snapshot_every": (float, int),
-    "checkpoint_every": (float, int),
-    "quiet": (bool,),
-}
-
-
-def load_config(path: PathLike) -> dict:
-    """Read a JSON run configuration, e.g.
-    ``{"scene": "hydrostatic", "model": "MODEL3", "dx": 0.01, "t_end": 1.0}``.
-
-    Lengths in m, times in s. ``model`` is a preset name or ``{"name": "MODEL3", <Model
-    field>: value, ...}``. Raises FileNotFoundError for a missing file and ValueError naming
-    the file and key for invalid JSON, an unknown key (listing the allowed ones) or a value of
-    the wrong type.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no such run configuration file: {path}")
-    try:
-        cfg = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{path} is not valid JSON: {exc}") from exc
-    if not isinstance(cfg, dict):
-        raise ValueError(f"{path}: expected a JSON object {{key: value}}, got {type(cfg).__name__}")
-    unknown = sorted(set(cfg) - set(CONFIG_KEYS))
-    if unknown:
-        raise ValueError(
-            f"{path}: unknown configuration key(s) {', '.join(map(repr, unknown))}; "
-            f"allowed keys: {', '.join(CONFIG_KEYS)}"
-        )
-    for k, v in cfg.items():
-        types = CONFIG_KEYS[k]
-        if v is None:
-            continue
-        if not isinstance(v, types) or (isinstance(v, bool) and bool not in types):
-            names = " or ".join("number" if t in (float, int) else t.__name__ for t in types)
-            names = names.replace("number or number", "number").replace("dict", "object")
-            raise ValueError(f"{path}: key {k!r} = {v!r} should be a {names}")
-    return cfg

@@ -1,17 +1,18 @@
 """Models as data: which transforms a step composes, and their parameters (docs/method.md §1, §5–8).
 
-A :class:`Model` is a frozen, validated description. Its float parameters are exposed as a
-pytree (:class:`ModelParams`) so they can be traced and differentiated (docs/method.md §10);
-everything
-else is static and selects code at trace time.
+A :class:`Model` is one frozen, validated pytree. Its differentiable float parameters
+(:data:`PARAMETERS`: alpha_ds, kappa, beta) are its leaves, so the same object is traced,
+vmapped and differentiated (docs/method.md §10); every other field is static and selects code
+at trace time.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import NamedTuple
 
+import jax
+import numpy as np
 from jax import Array
 
 GRADIENTS = ("cisph", "gc")
@@ -25,12 +26,10 @@ WALL_FLUXES = ("body_force", "all")
 WALL_CONTINUATIONS = ("one_sided", "gradient")
 
 
-class ModelParams(NamedTuple):
-    """Traced (differentiable) model parameters."""
-
-    alpha_ds: Array | float  # DS radius factor, docs/method.md §8 (dimensionless)
-    kappa: Array | float  # HL Laplacian factor, docs/method.md §5.3 (dimensionless)
-    beta: Array | float  # free-surface density threshold, docs/method.md §6.1 (dimensionless)
+#: The model's leaves: the float parameters a step reads from its traced ``model`` argument.
+#: alpha_ds: DS radius factor (docs/method.md §8); kappa: HL Laplacian factor (§5.3);
+#: beta: free-surface density threshold (§6.1). All dimensionless.
+PARAMETERS = ("alpha_ds", "kappa", "beta")
 
 
 def _check_range(name: str, value: float, lo: float, hi: float, *, lo_open=False, hi_open=False):
@@ -175,16 +174,43 @@ class Model:
             )
 
     @property
-    def params(self) -> ModelParams:
-        """The float parameters as a pytree, for tracing and differentiation."""
+    def kappa_value(self) -> float | Array:
+        """κ as the step uses it: the field, or the lattice-consistent value where it is None."""
         from jisph.kernel import consistent_kappa
 
-        kappa = consistent_kappa(self.h_over_dx) if self.kappa is None else self.kappa
-        return ModelParams(alpha_ds=self.alpha_ds, kappa=kappa, beta=self.beta)
+        return consistent_kappa(self.h_over_dx) if self.kappa is None else self.kappa
 
     def replace(self, **changes) -> Model:
-        """A copy with some fields changed, validated again."""
+        """A copy with some fields changed, validated again (concrete values only)."""
         return dataclasses.replace(self, **changes)
+
+    def with_values(self, **values) -> Model:
+        """A copy with some of :data:`PARAMETERS` set to numbers or traced arrays, unvalidated.
+
+        This is how a traced or differentiated parameter enters a model (a tracer has no value
+        to check); :meth:`validated` checks concrete values, the driver does so before a run.
+        """
+        unknown = set(values) - set(PARAMETERS)
+        if unknown:
+            raise ValueError(f"with_values: {', '.join(sorted(unknown))} not among the model's "
+                             f"parameters {', '.join(PARAMETERS)}")
+        leaves, treedef = jax.tree_util.tree_flatten(self)
+        named = dict(zip(PARAMETERS, leaves, strict=True)) | values
+        return jax.tree_util.tree_unflatten(treedef, [named[n] for n in PARAMETERS])
+
+    def validated(self) -> Model:
+        """This model with its parameters as Python floats, checked as a new one would be
+        (ranges, and C_u <= 1 - alpha_ds when DS is on). Raises on a traced parameter."""
+        values = {}
+        for n in PARAMETERS:
+            v = getattr(self, n)
+            if v is not None:
+                values[n] = float(np.asarray(v))
+        return dataclasses.replace(self, **values)
+
+    def same_scheme(self, other: Model) -> bool:
+        """Whether ``other`` differs from this model at most in its parameters' values."""
+        return jax.tree_util.tree_structure(self) == jax.tree_util.tree_structure(other)
 
     def describe(self) -> str:
         scheme = "CISPH-HS-HL-ECS" if self.ecs else "CISPH-HS-HL"
@@ -203,6 +229,25 @@ class Model:
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
+
+_STATIC_FIELDS = tuple(f.name for f in dataclasses.fields(Model) if f.name not in PARAMETERS)
+
+
+def _flatten(m: Model):
+    return (m.alpha_ds, m.kappa_value, m.beta), tuple(getattr(m, n) for n in _STATIC_FIELDS)
+
+
+def _unflatten(static, leaves) -> Model:
+    # no __post_init__: leaves may be tracers, or jax's placeholders
+    m = object.__new__(Model)
+    for n, v in zip(_STATIC_FIELDS, static, strict=True):
+        object.__setattr__(m, n, v)
+    for n, v in zip(PARAMETERS, leaves, strict=True):
+        object.__setattr__(m, n, v)
+    return m
+
+
+jax.tree_util.register_pytree_node(Model, _flatten, _unflatten)
 
 MODEL1 = Model(name="MODEL1")
 MODEL2 = Model(name="MODEL2", gradient="gc")

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
@@ -99,6 +100,35 @@ class NeighbourSearch:
     @staticmethod
     def capacity(nbrs: partition.NeighborList) -> int:
         return int(nbrs.idx.shape[-1])
+
+    # -- one list shape for a batch of layouts (jisph.ensemble) ----------------------------
+
+    def allocate_shared(self, positions, lists=None, extra: int = 0) -> partition.NeighborList:
+        """A host-allocated list whose capacities cover every layout in ``positions`` plus
+        ``extra`` slots (lists: their own lists, if already allocated)."""
+        rs = [np.asarray(r) for r in positions]
+        dtype = jnp.asarray(positions[0]).dtype
+        lists = [self.allocate(jnp.asarray(r, dtype)) for r in rs] if lists is None else lists
+        occ = [nb.max_occupancy for nb in lists]
+        cells = [nb.cell_list_capacity or 0 for nb in lists]
+        t = int(np.argmax(occ))
+        need = max(max(occ) - occ[t], max(cells) - cells[t], 0) + extra
+        return self.allocate(jnp.asarray(rs[t], dtype), extra_capacity=need)
+
+    def batch_lists(self, template: partition.NeighborList, r_batch: Array):
+        """Each layout's own list, of the template's shape, built inside jit (batched)."""
+        stale = template.set(reference_position=jnp.full_like(template.reference_position,
+                                                               jnp.inf))
+        return jax.vmap(lambda r: stale.update(self.shift(r)))(r_batch)
+
+    def batch_update(self, r: Array, nbrs: partition.NeighborList, axis_name: str):
+        """:meth:`update` inside a ``vmap`` over ``axis_name``, with the rebuild-or-not decided
+        once for the whole batch (a pmax), so every member keeps the same list shape."""
+        shifted = self.shift(r)
+        d2 = jnp.max(jnp.sum((shifted - nbrs.reference_position) ** 2, axis=-1))
+        moved = (d2 > (0.99 * 0.5 * self.skin) ** 2).astype(jnp.int32)
+        need = jax.lax.pmax(moved, axis_name) > 0
+        return jax.lax.cond(need, lambda nb: nb.update(shifted), lambda nb: nb, nbrs)
 
 
 def default_skin(h: float) -> float:

@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from jisph.state import Kind
+
+if TYPE_CHECKING:
+    from jisph.calibrate import CalibrationResult
 
 PathLike = str | os.PathLike
 
@@ -190,3 +194,31 @@ def animate(run_path: PathLike, gif_path: PathLike | None = None, *,
     finally:
         plt.close(art.fig)
     return gif_path
+
+
+def plot_calibration(res: CalibrationResult, path: PathLike) -> PathLike:
+    """Loss curve, parameter path and probe histories (before/after/target) as one PNG."""
+    plt = _plt()
+    fig, ax = plt.subplots(1, 3, figsize=(13, 3.6))
+    it = np.arange(res.iterations)
+    ax[0].semilogy(it, np.maximum(res.history["loss"], 1e-300))
+    ax[0].set(xlabel="iteration", ylabel="loss [Pa²]", title="loss")
+    for f in res.fit:
+        ax[1].plot(it, res.history[f], label=f)
+    ax[1].set(xlabel="iteration", ylabel="value", title="parameters")
+    ax[1].legend()
+    def first(a):  # (n,) | (n, P) | (B, n) | (B, n, P) -> the first history
+        a = np.asarray(a)
+        if a.ndim == 3 or (a.ndim == 2 and a.shape[0] != len(res.times)):
+            a = a[0]
+        return a if a.ndim == 1 else a[:, 0]
+
+    ax[2].plot(res.times, first(res.target), "k-", label="target")
+    ax[2].plot(res.times, first(res.initial_probe), "--", label="start")
+    ax[2].plot(res.times, first(res.fitted_probe), ":", label="fitted")
+    ax[2].set(xlabel="t [s]", ylabel="p [Pa]", title="probe (the first one)")
+    ax[2].legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -13,7 +13,7 @@ from collections.abc import Callable
 import jax
 import jax.numpy as jnp
 
-from jisph.model import ModelParams
+from jisph.model import Model
 from jisph.state import SimState
 from jisph.step import make_step
 
@@ -65,7 +65,7 @@ def rollout(
     step: Callable,
     state: SimState,
     nbrs,
-    params: ModelParams,
+    params: Model,
     n_steps: int,
     *,
     checkpoint_every: int = 1,

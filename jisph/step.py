@@ -3,8 +3,9 @@
 :func:`make_step` composes the stages of :mod:`jisph.stages` for a
 :class:`~jisph.model.Model` (which gradient, which post-corrector transforms) and a
 :class:`~jisph.physics.Physics` description of the scene (only what the scene has: walls,
-gravity, viscosity). The result is a pure function of ``(state, neighbours, params)`` ready
-for ``jit``/``lax.scan``/``vmap``/``grad``.
+gravity, viscosity). The result is a pure function of ``(state, neighbours, model)`` ready
+for ``jit``/``lax.scan``/``vmap``/``grad``: the model passed to it supplies the traced
+parameters (its leaves), the model it was built for the static choices.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from jisph import ppe, rigid
 from jisph import stages as sg
 from jisph import timecontrol as tc
 from jisph.kernel import lattice_sums
-from jisph.model import Model, ModelParams
+from jisph.model import Model
 from jisph.neighbours import NeighbourSearch
 from jisph.physics import FLUID_QUANTITIES, Physics, Probe
 from jisph.probes import make_probe_values
@@ -52,7 +53,9 @@ def make_step(
     body: rigid.BodySpec | None = None,
     pack_pairs: bool | None = None,
 ) -> Callable:
-    """Build ``step(state, nbrs, params) -> (state, nbrs, info, probe_values)``.
+    """Build ``step(state, nbrs, model) -> (state, nbrs, info, probe_values)``.
+
+    The step's ``model`` must be ``model`` up to its parameters' values (checked when traced).
 
     kind: the particle kinds, fixed for the run (they decide what code is built);
     wall_of: for each dummy, its nearest wall particle (docs/method.md §6.2); probes: what to
@@ -111,21 +114,22 @@ def make_step(
         nbrs = nbrs.set(error=nbrs.error.update(PEC.NEIGHBOR_LIST_OVERFLOW, over))
         return ops.make_pairs(r, idx, h), nbrs
 
-    def solve_pressure(pr, pn, u_star, r_star, rho_s, surface, e, d_n, g, dt, params, body_st):
+    def solve_pressure(pr, pn, u_star, r_star, rho_s, surface, e, d_n, g, dt, params: Model,
+                       body_st):
         """PPE assembly and solve at r*; returns (p^{n+1}, solve info, continuation, mirror
         rows)."""
         unknown = sg.ppe_unknowns(pr, surface, lay, wall_contact=model.wall_contact)
         pw = (sg.lumped_pair_weights(pr, unknown, lay, laplacian=model.laplacian,
-                                     kappa=params.kappa) if lump else None)
+                                     kappa=params.kappa_value) if lump else None)
         source = sg.ppe_source(pr, u_star, pn, e, d_n, dt, lay, rho0=rho0, pair_weight=pw,
                                ecs=model.ecs, density_relaxation=model.density_relaxation,
                                g=g, wall_flux=model.wall_flux)
         a = ops.laplacian_weights(
-            pr, model.laplacian, m=pn.m, rho=rho_s, rho0=rho0, kappa=params.kappa, h=h
+            pr, model.laplacian, m=pn.m, rho=rho_s, rho0=rho0, kappa=params.kappa_value, h=h
         )
         near = mirror = None
         if model.surface_mirror:
-            near, mirror = sg.mirror_diagonal(pr, a, surface, pn.m, lay, kappa=params.kappa,
+            near, mirror = sg.mirror_diagonal(pr, a, surface, pn.m, lay, kappa=params.kappa_value,
                                               rho0=rho0, lattice_hl=lattice["d2w_minus_f"])
         system = sg.ppe_system(pr, a, unknown, lay, lump=lump, mirror=mirror)
         offset = sg.dummy_offsets(r_star, g, lay, body_st, rho0=rho0)
@@ -140,7 +144,11 @@ def make_step(
             p_new = jnp.maximum(p_new, 0.0)
         return p_new, info, wc, near
 
-    def step(state: SimState, nbrs, params: ModelParams):
+    def step(state: SimState, nbrs, params: Model):
+        if not model.same_scheme(params):
+            raise ValueError(f"the step was built for {model.describe()} ({model.name}); it got "
+                             f"{params.describe()} ({params.name}), which differs in more than "
+                             "its parameters' values")
         pn = state.particles
         t = state.t
         active, dt = landing(t, time_step(pn, t))

@@ -38,7 +38,7 @@ def run_case(scene: str, model: str, options: dict, n_steps: int = N_STEPS) -> d
     step = jax.jit(sim.make_step(None))
     st, nb = sim.initial_state(), sim.nbrs
     for _ in range(n_steps):
-        st, nb, _, _ = step(st, nb, m.params)
+        st, nb, _, _ = step(st, nb, m)
     p = st.particles
     out = {"r": p.r, "u": p.u, "p": p.p, "t": st.t}
     if st.body is not None:

@@ -1,4 +1,4 @@
-"""jisph bench: the speed–accuracy grid writes its CSV and plot.
+"""jisph reproduce bench: the speed–accuracy grid writes its CSV and plot.
 
 Also the regression test for a float32 hang: t_end = 0.005 s is not reachable by float32 sums of
 Δt, and the driver used to loop forever one ulp short of it.
@@ -11,7 +11,8 @@ from jisph.cli import main
 
 
 def test_bench_cli_writes_csv_and_plot(tmp_path):
-    rc = main(["bench", "--resolutions", "10", "--models", "MODEL1", "--dtypes", "float32",
+    rc = main(["reproduce", "bench", "--resolutions", "10", "--models", "MODEL1", "--dtypes",
+               "float32",
                "--t-og", "0.005", "--t-omega", "0.02", "--width", "0.2", "--out", str(tmp_path)])
     assert rc == 0
     rows = list(csv.DictReader(open(tmp_path / "speed_accuracy.csv")))
@@ -27,5 +28,5 @@ def test_bench_cli_writes_csv_and_plot(tmp_path):
 
 
 def test_bench_rejects_bad_resolution(capsys):
-    assert main(["bench", "--resolutions", "2"]) == 2
+    assert main(["reproduce", "bench", "--resolutions", "2"]) == 2
     assert "resolutions" in capsys.readouterr().err

@@ -64,7 +64,7 @@ def test_fluid_and_body_momentum_are_conserved_over_steps(ds):
     scale = abs(p0f).max() + abs(p0b).max()
     moved = []
     for _ in range(6):
-        st, nb, info, _ = step(st, nb, model.params)
+        st, nb, info, _ = step(st, nb, model)
         pf, pb = _momentum(st, scene.kind)
         moved.append(np.abs(pb - p0b).max())
         np.testing.assert_allclose(pf + pb, p0f + p0b, atol=1e-12 * scale, rtol=0)
@@ -85,7 +85,7 @@ def test_body_force_is_the_reaction_of_the_gc_pair_terms():
     sim = Simulation(scene, model)
     step = jax.jit(sim.make_step(None))
     st0 = sim.initial_state()
-    st1, nb, info, _ = step(st0, sim.nbrs, model.params)
+    st1, nb, info, _ = step(st0, sim.nbrs, model)
     kind = np.asarray(scene.kind)
     body = kind == 3
     # the positions and pressure the corrector used: r* (predictor) and p^{n+1}

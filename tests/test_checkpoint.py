@@ -154,7 +154,7 @@ def test_bad_checkpoints_fail_clearly(fresh, straight, tmp_path):
     w = jio.RunWriter(tmp_path / "run.h5", attrs={}, probe_names=[], info_fields=[],
                       particles=sim.particles)
     ck = jc.save_checkpoint(tmp_path / "ck.h5", sim, sim.initial_state(), sim.nbrs,
-                            params=sim.model.params, t_end=T_END, chunk_steps=5, writer=w)
+                            model=sim.model, t_end=T_END, chunk_steps=5, writer=w)
     w.close()
     resume = jc.load_checkpoint(ck, sim)
     assert resume.run_file == str((tmp_path / "run.h5").resolve()) and resume.n_steps == 0

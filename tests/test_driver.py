@@ -252,3 +252,40 @@ def test_wall_crossing_stops_the_run_with_step_and_time():
     st = st._replace(particles=st.particles._replace(r=jnp.asarray(r)))
     with pytest.raises(jisph.WallCrossingError, match=r"left wall at step 2, t = "):
         sim.run(0.01, state=st, progress=False, chunk_steps=2)
+
+
+class _Watch(jisph.observers.Observer):
+    """Records what the loop tells an observer."""
+
+    def __init__(self):
+        self.events, self.steps_seen = [], 0
+
+    def start(self, state, nbrs, counters):
+        self.events.append("start")
+
+    def steps(self, t, probes, info):
+        self.steps_seen += len(t)
+        assert probes.shape[0] == len(t) == len(info["dt"])
+
+    def chunk(self, state, nbrs, info, counters):
+        self.events.append("chunk")
+        assert counters.steps == self.steps_seen
+
+    def complete(self, state, nbrs, counters):
+        self.events.append("complete")
+
+    def close(self, status, counters):
+        self.events.append(status)
+
+
+def test_observers_see_the_run_and_can_stop_it():
+    sim = jisph.Simulation(small(), jisph.MODEL1)
+    watch = _Watch()
+    res = sim.run(0.02, chunk_steps=4, progress=False, observers=[watch])
+    assert watch.events[0] == "start" and watch.events[-2:] == ["complete", "complete"]
+    assert watch.events.count("chunk") >= 2 and watch.steps_seen == res.steps == len(res.time)
+    stopper = _Watch()
+    with pytest.raises(RuntimeError, match="step budget 4 exhausted"):
+        sim.run(0.02, chunk_steps=4, progress=False,
+                observers=[jisph.observers.StepBudget(4), stopper])
+    assert stopper.events[-1] == "error"

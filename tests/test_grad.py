@@ -50,7 +50,7 @@ def loss_and_grad():
 
 
 def _params(**kw):
-    p = MODEL3.params._replace(**kw)
+    p = MODEL3.with_values(**kw)
     return jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float64), p)
 
 

@@ -19,7 +19,9 @@ import pytest
 import jisph
 from jisph import io as jio
 from jisph.cli import main
+from jisph.cli.run import load_config
 from jisph.scenes import hydrostatic
+from jisph.xdmf import write_xdmf
 
 T_END = 0.02  # 10 steps of dt_max ≈ 2 ms
 
@@ -101,7 +103,7 @@ def test_xdmf_sidecar_matches_h5(run):
     assert _check_xdmf(xdmf) == len(s["time"]) >= 3
     # regenerating from the file gives the same text
     text = xdmf.read_text()
-    assert jio.write_xdmf(path, path.with_name("again.xdmf")).read_text() == text
+    assert write_xdmf(path, path.with_name("again.xdmf")).read_text() == text
 
 
 class _P:
@@ -216,30 +218,30 @@ def test_load_config(tmp_path):
     good = tmp_path / "good.json"
     good.write_text(json.dumps({"scene": "hydrostatic", "model": "MODEL3", "dx": 0.01,
                                 "t_end": 1}))
-    assert jio.load_config(good)["dx"] == 0.01
+    assert load_config(good)["dx"] == 0.01
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"scene": "hydrostatic", "dt": 0.1, "tend": 1}))
     with pytest.raises(ValueError) as e:
-        jio.load_config(bad)
+        load_config(bad)
     msg = str(e.value)
     assert "bad.json" in msg and "'dt'" in msg and "'tend'" in msg
     assert "allowed keys: scene, model, dx, t_end" in msg
     wrong = tmp_path / "wrong.json"
     wrong.write_text(json.dumps({"dx": "fine"}))
     with pytest.raises(ValueError, match=r"wrong\.json: key 'dx' = 'fine' should be a number"):
-        jio.load_config(wrong)
+        load_config(wrong)
     wrong.write_text(json.dumps({"quiet": 1}))
     with pytest.raises(ValueError, match="key 'quiet' = 1 should be a bool"):
-        jio.load_config(wrong)
+        load_config(wrong)
     broken = tmp_path / "broken.json"
     broken.write_text("{scene: 1")
     with pytest.raises(ValueError, match=r"broken\.json is not valid JSON"):
-        jio.load_config(broken)
+        load_config(broken)
     broken.write_text("[1, 2]")
     with pytest.raises(ValueError, match="expected a JSON object"):
-        jio.load_config(broken)
+        load_config(broken)
     with pytest.raises(FileNotFoundError, match="missing.json"):
-        jio.load_config(tmp_path / "missing.json")
+        load_config(tmp_path / "missing.json")
 
 
 def test_cli_run_config_quiet(tmp_path, capsys):

@@ -14,9 +14,10 @@ LAYERS = {
     3: ["jisph.stages", "jisph.probes", "jisph.scenes"],
     4: ["jisph.step"],
     5: ["jisph.rollout"],
-    6: ["jisph.driver", "jisph.checkpoint", "jisph.io", "jisph.grad", "jisph.ensemble",
-        "jisph.calibrate", "jisph.plotting", "jisph.manifest"],
-    7: ["jisph", "jisph.cli", "jisph.table1", "jisph.bench"],
+    6: ["jisph.driver", "jisph.results", "jisph.observers", "jisph.checkpoint", "jisph.io",
+        "jisph.xdmf", "jisph.grad", "jisph.ensemble", "jisph.calibrate", "jisph.plotting",
+        "jisph.manifest"],
+    7: ["jisph", "jisph.cli", "jisph.reproduce"],
 }
 
 

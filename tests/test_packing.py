@@ -49,7 +49,14 @@ def test_packing_makes_the_density_uniform(layouts):
     fluid = relaxed.kind == Kind.FLUID
     r = relaxed.r[fluid]
     d = np.linalg.norm(r[:, None] - r[None], axis=-1) + np.eye(len(r))
-    assert d.min() > 0.75 * relaxed.physics.dx
+    # no pair within DS's radius (alpha_ds = 0.85): the separation pass leaves 0.9 dx
+    assert d.min() >= 0.9 * relaxed.physics.dx * (1 - 1e-9)
+    rb = relaxed.r[~fluid]
+    assert np.linalg.norm(r[:, None] - rb[None], axis=-1).min() >= 0.9 * relaxed.physics.dx * (
+        1 - 1e-9)
+    assert rep["closest_pair_dx_packed"] < 0.9 <= rep["closest_pair_dx_after"] + 1e-9
+    # moving the closest pairs apart costs little of the packing's uniformity
+    assert rep["concentration_std_separated"] < 0.5 * rep["concentration_std_before"]
     # walls and dummies are not moved
     np.testing.assert_array_equal(relaxed.r[~fluid], jittered.r[~fluid])
 
@@ -69,3 +76,17 @@ def test_layout_choice_is_validated():
         og.build(model=jisph.MODEL1, case="CASE4", layout="random", **TANK)
     regular = og.build(model=jisph.MODEL1, case="CASE3", **TANK)
     assert regular.config["layout"] == "regular" and "relaxation" not in regular.config
+
+
+def test_ds_does_not_act_on_the_relaxed_start(layouts):
+    """A pair closer than alpha_ds dx at t = 0 is a DS event (it is pushed apart at δ/Δt):
+    the relaxed layout has none, so MODEL4's first step starts from rest."""
+    relaxed, _ = layouts
+    model = jisph.MODEL4
+    scene = og.build(model=model, case="CASE4", **TANK)
+    sim = jisph.Simulation(scene, model)
+    step = sim.make_step()
+    _, _, info, _ = step(sim.initial_state(), sim.nbrs, model)
+    assert float(info.ds_active_fraction) == 0.0
+    # the exact solution is u = 0; one step from rest moves the fluid by the pressure error
+    assert float(info.max_speed) < 0.02

@@ -16,7 +16,7 @@ import math
 
 import pytest
 
-from jisph.table1 import run_case
+from jisph.reproduce.table1 import run_case
 
 BOUND = {  # Pa, bottom-wall RMSE over 0–1 s at dx = 2 cm
     ("MODEL1", "CASE1"): 120.0,

@@ -18,6 +18,7 @@ import numpy as np
 from jisph.model import Model
 from jisph.physics import Physics, Probe
 from jisph.rigid import BodySpec
+from jisph.scenes.geometry import lattice, min_distance, nearest
 from jisph.state import Kind
 
 G = 9.81  # m/s²
@@ -32,19 +33,6 @@ def constant_gravity(g: float = G) -> Callable:
 
     gravity.description = f"constant g = {g}"
     return gravity
-
-
-def lattice(lower, upper, dx: float) -> np.ndarray:
-    """Points lower + (i, j)·dx for every point inside [lower, upper] (both ends included)."""
-    lo = np.asarray(lower, float)
-    hi = np.asarray(upper, float)
-    n = np.floor((hi - lo) / dx + 1e-9).astype(int) + 1
-    if np.any(n < 1):
-        raise ValueError(f"empty lattice: lower {tuple(lo)} is above upper {tuple(hi)}")
-    xs = lo[0] + dx * np.arange(n[0])
-    ys = lo[1] + dx * np.arange(n[1])
-    gx, gy = np.meshgrid(xs, ys, indexing="ij")
-    return np.stack([gx.ravel(), gy.ravel()], axis=1)
 
 
 @dataclass
@@ -341,7 +329,7 @@ class SceneBuilder:
                     f"x in ({x0}, {x1}), y > {y0}"
                 )
             bnd = r[~fluid]
-            dmin = _min_distance(rf, bnd)
+            dmin = min_distance(rf, bnd)
             if dmin < 0.5 * dx:
                 raise ValueError(
                     f"fluid comes within {dmin:.3g} m of the tank walls (minimum 0.5 dx = "
@@ -351,13 +339,13 @@ class SceneBuilder:
         dummies = np.flatnonzero(kind == Kind.DUMMY)
         walls = np.flatnonzero(kind == Kind.WALL)
         if len(dummies):
-            wall_of[dummies] = walls[_nearest(r[dummies], r[walls])]
+            wall_of[dummies] = walls[nearest(r[dummies], r[walls])]
         if self._body is not None:
             on_body = np.flatnonzero(kind == Kind.BODY)
             outer = on_body[self._body[1]]
             inner = on_body[~self._body[1]]
             if len(inner):
-                wall_of[inner] = outer[_nearest(r[inner], r[outer])]
+                wall_of[inner] = outer[nearest(r[inner], r[outer])]
         p = np.zeros(len(r))
         if self._pressure is not None:
             p[fluid] = np.asarray(self._pressure(r[fluid]), float)
@@ -367,7 +355,7 @@ class SceneBuilder:
                 cand = np.arange(len(r)) if pk is None else np.flatnonzero(kind == pk)
                 if len(cand) == 0:
                     raise ValueError(f"probe {name!r}: no particle of kind {pk!r}")
-                i = int(cand[_nearest(np.asarray([pt]), r[cand])[0]])
+                i = int(cand[nearest(np.asarray([pt]), r[cand])[0]])
                 probes.append(Probe(name=name, index=i))
             elif kind_p == "extent":
                 probes.append(Probe(name=name, quantity=pt[0], region=pt[1], offset=pt[2]))
@@ -405,21 +393,3 @@ class SceneBuilder:
             config=dict(self.config),
             body=None if self._body is None else self._body[2],
         )
-
-
-def _nearest(a: np.ndarray, b: np.ndarray, chunk: int = 2048) -> np.ndarray:
-    out = np.empty(len(a), dtype=np.int64)
-    for s in range(0, len(a), chunk):
-        d = np.sum((a[s : s + chunk, None, :] - b[None, :, :]) ** 2, axis=-1)
-        out[s : s + chunk] = np.argmin(d, axis=1)
-    return out
-
-
-def _min_distance(a: np.ndarray, b: np.ndarray, chunk: int = 2048) -> float:
-    if len(a) == 0 or len(b) == 0:
-        return math.inf
-    best = math.inf
-    for s in range(0, len(a), chunk):
-        d = np.sum((a[s : s + chunk, None, :] - b[None, :, :]) ** 2, axis=-1)
-        best = min(best, float(np.sqrt(d.min())))
-    return best

@@ -16,6 +16,13 @@ particles through the surface nor away from walls. Boundary particles and the pa
 the free surface of the lattice stay where they are. The iterate with the smallest spread of
 C over the free particles is kept (the flow is a gradient descent of Σ C and creeps on after
 it has converged).
+
+The packing evens out the concentration but not the closest pairs: a jitter of ±0.1 dx per axis
+brings neighbours to 0.8 dx, and the packing leaves some there. A pair closer than α_ds dx is a
+DS event at t = 0 (DS moves it apart and gives it the velocity δ/Δt, ≈ 0.5 m/s at dx = 5 mm), so
+a last pass pushes every free particle out of its neighbours' ``min_separation`` dx, each pair
+moved apart symmetrically along its line (fully by the free one against a fixed particle):
+a few sweeps, |δr| ≤ 0.05 dx each.
 """
 
 from __future__ import annotations
@@ -31,6 +38,9 @@ from jisph import operators as ops
 ITERATIONS = 40
 COEFFICIENT = 0.25
 HOLD_SURFACE = False
+#: smallest pair distance left by the layout [dx]: above the presets' α_ds = 0.85
+MIN_SEPARATION = 0.9
+SEPARATION_SWEEPS = 20
 
 
 def _concentration(r, idx, vol, h):
@@ -52,6 +62,7 @@ def relax_layout(
     coefficient: float = COEFFICIENT,
     beta: float = 0.97,
     divr_surface: float = 1.5,
+    min_separation: float | None = MIN_SEPARATION,
 ) -> tuple[np.ndarray, dict]:
     """Pack the particles ``free`` of ``r`` (m, (N, 2)) towards uniform concentration.
 
@@ -59,7 +70,8 @@ def relax_layout(
     that may move (those on the lattice's free surface, ρ < β ρ0 and ∇·r < divr_surface there,
     are held too). iterations ≥ 1, coefficient A in (0, 1]. Returns the packed positions and
     a report (settings, spread of C before and after, how far the layout still is from the
-    lattice as an rms distance in dx).
+    lattice as an rms distance in dx). min_separation: the smallest pair distance [dx] the
+    layout is then pushed to, in (0, 1) (None: no separation pass).
     """
     from jisph.neighbours import NeighbourSearch
 
@@ -68,6 +80,8 @@ def relax_layout(
         raise ValueError(f"iterations = {iterations} must be >= 1")
     if not 0.0 < coefficient <= 1.0:
         raise ValueError(f"coefficient = {coefficient} is outside the allowed range (0, 1]")
+    if min_separation is not None and not 0.0 < min_separation < 1.0:
+        raise ValueError(f"min_separation = {min_separation} is outside the allowed range (0, 1)")
     r = np.asarray(r, float)
     r_lattice = np.asarray(r_lattice, float)
     free = np.asarray(free, bool)
@@ -122,12 +136,21 @@ def relax_layout(
     if bool(overflow):
         raise RuntimeError("packing: the neighbour list overflowed; lower the coefficient")
     best_spread, best_it = float(best_spread), int(best_it)
+    d_before = _closest_pair(best, nb.idx) / dx
+    if min_separation is not None:
+        best = _separate(best, nb, search, move, min_separation * dx)
     out = np.asarray(best)
     mv = np.asarray(move)
+    nb = search.update(jnp.asarray(out), nb)
     report = {
         "method": "Fickian packing of the jittered lattice",
         "iterations": iterations,
         "coefficient": coefficient,
+        "min_separation_dx": min_separation,
+        "closest_pair_dx_packed": float(d_before),
+        "closest_pair_dx_after": float(_closest_pair(jnp.asarray(out), nb.idx) / dx),
+        "concentration_std_separated": float(spread(_concentration(jnp.asarray(out), nb.idx,
+                                                                   vol, h)[0])),
         "kept_iteration": best_it,
         "concentration_std_before": float(spread(c0)),
         "concentration_std_after": best_spread,
@@ -139,3 +162,45 @@ def relax_layout(
         ),
     }
     return out, report
+
+
+def _pair_vectors(x, idx):
+    """(N, K, 2) vectors r_i − r_j and (N, K) distances over the list (padding: inf)."""
+    n = x.shape[0]
+    valid = idx < n
+    xj = jnp.where(valid[..., None], x[jnp.minimum(idx, n - 1)], jnp.inf)
+    v = x[:, None, :] - xj
+    return v, jnp.where(valid, jnp.linalg.norm(jnp.where(valid[..., None], v, 1.0), axis=-1),
+                        jnp.inf)
+
+
+def _closest_pair(x, idx) -> float:
+    _, d = _pair_vectors(x, idx)
+    return float(jnp.min(d))
+
+
+def _separate(x, nb, search, move, d_min: float, sweeps: int = SEPARATION_SWEEPS):
+    """Push the movable particles out of each other's distance ``d_min`` [m] (see the module
+    docstring): Jacobi sweeps of symmetric pair displacements."""
+    n = x.shape[0]
+    share = jnp.where(move, 0.5, 1.0)  # a free particle takes all the overlap against a fixed one
+    cap = 0.05 * d_min
+
+    @jax.jit
+    def sweep_all(x, nb):
+        def sweep(carry, _):
+            x, nb = carry
+            nb = search.update(x, nb)
+            v, d = _pair_vectors(x, nb.idx)
+            overlap = jnp.where(d < d_min, d_min - d, 0.0)
+            j = jnp.minimum(nb.idx, n - 1)
+            w = overlap * share[j] / jnp.where(jnp.isfinite(d) & (d > 0), d, 1.0)
+            disp = jnp.sum(w[..., None] * jnp.where(jnp.isfinite(v), v, 0.0), axis=1)
+            norm = jnp.linalg.norm(disp, axis=1, keepdims=True)
+            disp = jnp.where(norm > cap, disp * cap / jnp.maximum(norm, 1e-30), disp)
+            return (jnp.where(move[:, None], x + disp, x), nb), None
+
+        (x, nb), _ = jax.lax.scan(sweep, (x, nb), None, length=sweeps)
+        return x
+
+    return sweep_all(x, nb)

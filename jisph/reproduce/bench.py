@@ -4,7 +4,7 @@ For each run: wall time per simulated second, steps/s and particle-steps/s (comp
 each configuration is run twice and the second run is timed), mean CG iterations per step, and
 the scene's error metric — oscillating-gravity CASE3: bottom-wall pressure RMSE [Pa] against
 ρ0 g_d(t) H; square patch: max |p_c − reference| over the window, relative to |p_c(0)|.
-Used by ``experiments/speed_accuracy.py`` and ``jisph bench``.
+Used by ``experiments/speed_accuracy.py`` and ``jisph reproduce bench``.
 """
 
 from __future__ import annotations

@@ -1,0 +1,5 @@
+import sys
+
+from jisph.cli import main
+
+sys.exit(main())

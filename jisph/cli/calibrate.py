@@ -1,0 +1,107 @@
+"""``jisph calibrate SCENE``: fit alpha_ds through the solver (docs/method.md §10)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import jax
+
+
+def add_parser(sub) -> None:
+    """Register the ``calibrate`` subcommand on an argparse subparsers object."""
+    c = sub.add_parser(
+        "calibrate",
+        help="fit alpha_ds (Adam through the solver) to a probe's theory or a twin run",
+        description="Fit alpha_ds so that a probe's pressure history matches the scene's "
+                    "theory (default) or a twin run at --twin ALPHA (docs/method.md §10). Writes "
+                    "loss.csv, result.json and calibration.png to --out.",
+    )
+    c.add_argument("scene", help="scene name, e.g. oscillating-gravity")
+    c.add_argument("--model", default="MODEL3", help="MODEL1..MODEL4 (default MODEL3; DS on)")
+    c.add_argument("--case", default=None, help="oscillating-gravity case, CASE1..CASE4")
+    c.add_argument("--dx", type=float, default=None, help="particle spacing [m]")
+    c.add_argument("--width", type=float, default=None, help="tank width [m]")
+    c.add_argument("--depth", type=float, default=None, help="water depth [m]")
+    c.add_argument("--jitter", type=float, default=None, help="irregular-layout jitter ε")
+    c.add_argument("--seed", type=int, default=None, help="layout seed")
+    c.add_argument("--layout", default=None, choices=["relaxed", "jittered"],
+                   help="irregular layout: packed after the jitter (relaxed) or not")
+    c.add_argument("--dt", type=float, default=None, help="fixed time step [s]")
+    c.add_argument("--probe", default=None, help="probe name (default: the scene's first)")
+    c.add_argument("--steps", type=int, default=50, help="horizon in steps (default 50)")
+    c.add_argument("--t-min", type=float, default=0.0, help="loss window start [s]")
+    c.add_argument("--alpha0", type=float, default=0.6, help="start value (default 0.6)")
+    c.add_argument("--twin", type=float, default=None, metavar="ALPHA",
+                   help="target = the same run at alpha_ds = ALPHA (twin experiment)")
+    c.add_argument("--iters", type=int, default=40, help="Adam iterations (default 40)")
+    c.add_argument("--lr", type=float, default=0.15, help="initial learning rate (logit units)")
+    c.add_argument("--final-lr", type=float, default=0.005, help="final learning rate")
+    c.add_argument("--offset", default="0,0", metavar="DX,DY",
+                   help="rigid translation of the scene [m] (jisph.grad.translate_scene; "
+                        "default 0,0)")
+    c.add_argument("--dtype", default="float64", choices=["float32", "float64"])
+    c.add_argument("--out", default="out/calibrate", help="output directory")
+
+
+def run(args) -> int:
+    """Run ``jisph calibrate`` from parsed arguments."""
+    if args.dtype == "float64":
+        jax.config.update("jax_enable_x64", True)
+    from jisph.calibrate import calibrate, twin_target
+    from jisph.driver import Simulation
+    from jisph.grad import translate_scene
+    from jisph.model import get_model
+    from jisph.plotting import plot_calibration
+    from jisph.scenes import build_scene
+
+    model = get_model(args.model)
+    if not model.ds:
+        raise ValueError(f"model {model.name} has no DS: alpha_ds does nothing to calibrate")
+    opts = ("case", "dx", "width", "depth", "jitter", "seed", "layout", "dt")
+    scene = build_scene(args.scene, model, **{k: getattr(args, k) for k in opts})
+    off = tuple(float(v) for v in str(args.offset).split(","))
+    if len(off) != 2:
+        raise ValueError(f"--offset {args.offset!r}: give two numbers DX,DY")
+    if any(off):
+        scene = translate_scene(scene, off)
+    probe = args.probe or scene.probes[0].name
+    sim = Simulation(scene, model, dtype=args.dtype)
+    print(scene.summary())
+    if args.twin is not None:
+        target = twin_target(sim, args.twin, n_steps=args.steps, probe=probe)
+        what = f"twin run at alpha_ds = {args.twin}"
+    else:
+        if probe not in scene.theory:
+            raise ValueError(f"probe {probe!r} has no theory in scene {args.scene!r}: "
+                             "give --twin ALPHA")
+        target = scene.theory[probe]
+        what = "theory"
+    print(f"model {model.name}, probe {probe!r} vs {what}, {args.steps} steps of "
+          f"{scene.physics.dt} s, alpha_ds from {args.alpha0}")
+
+    def report(i, row):
+        print(f"  iter {i:3d}  alpha_ds {row['alpha_ds']:.5f}  loss {row['loss']:.6g} Pa²  "
+              f"dL/dalpha {row['grad_alpha_ds']:.4g}", flush=True)
+
+    res = calibrate(sim, target, n_steps=args.steps, probe=probe, init={"alpha_ds": args.alpha0},
+                    learning_rate=args.lr, final_learning_rate=args.final_lr,
+                    max_iters=args.iters, t_min=args.t_min, callback=report)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    res.to_csv(out / "loss.csv")
+    before, after = res.rmse()
+    summary = {
+        "scene": scene.name, "config": scene.config, "model": model.name, "probe": probe,
+        "target": what, "n_steps": args.steps, "dt": scene.physics.dt, "dtype": args.dtype,
+        "alpha_start": args.alpha0, "alpha_fitted": res.value(), "loss_start": res.initial_loss,
+        "loss_fitted": res.loss, "rmse_start": before, "rmse_fitted": after,
+        "iterations": res.iterations, "wall_seconds": res.wall_seconds,
+    }
+    (out / "result.json").write_text(json.dumps(summary, indent=2, default=repr))
+    png = plot_calibration(res, out / "calibration.png")
+    print(f"alpha_ds {args.alpha0} -> {res.value():.5f}; loss {res.initial_loss:.6g} -> "
+          f"{res.loss:.6g} Pa²; RMSE {before:.3f} -> {after:.3f} Pa "
+          f"({res.iterations} iterations, {res.wall_seconds:.1f} s)")
+    print(f"wrote {out / 'loss.csv'}, {out / 'result.json'} and {png}")
+    return 0
