@@ -1,10 +1,10 @@
-"""Running a scene: lax.scan chunks, neighbour overflow recovery, NaN guard, probes, HDF5.
+"""Running a scene: the host loop over jitted chunks of steps (jisph.rollout) and its checks.
 
-Host-side checks after every jitted chunk (they cannot raise inside jit):
-neighbour/cell-list overflow → reallocate larger and redo the chunk; a particle outside the
-search box → DomainError; a fluid particle through a tank wall → WallCrossingError; a
-non-finite state → SimulationError naming the step and time;
-a PCG solve that missed its tolerance → a warning (or an error) naming the step and time.
+After every chunk (checks cannot raise inside jit, see jisph.results.check_chunk): a
+neighbour/cell-list overflow reallocates the list larger and redoes the chunk; a non-finite
+state, a Δt below the floor, a particle outside the search box or through a tank wall stops
+the run naming the step and time; a missed PCG tolerance warns (or stops). The run file,
+progress bar and checkpoints observe the loop (jisph.observers).
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ from jisph.results import (
 from jisph.rollout import build_step, rollout
 from jisph.scenes.builder import Scene
 from jisph.state import Kind, Particles, SimState, StepInfo
-from jisph.timecontrol import finished
+from jisph.timecontrol import dt_floor, finished
 
 __all__ = ["DTYPES", "CGWarning", "RunResult", "Simulation", "SimulationError",
            "WallCrossingError", "wall_crossing"]
@@ -176,6 +176,11 @@ class Simulation:
         hist = np.asarray(hist)
         return hist[:, 0] if isinstance(probe, str) else hist
 
+    def dt_floor(self, t: float = 0.0) -> float:
+        """The default Δt floor [s] at time t (:func:`jisph.timecontrol.dt_floor`)."""
+        return dt_floor(self.scene.physics, h=self.h, nu=self.scene.physics.nu + self.model.nu_num,
+                        t=t)
+
     def as_traced(self, model: Model) -> Model:
         """``model``'s parameters as arrays of this simulation's dtype, for the compiled step;
         ``model`` must be this simulation's up to its parameters' values."""
@@ -224,6 +229,7 @@ class Simulation:
         checkpoint_every: float | None = None,
         restart_from=None,
         observers: Sequence[Observer] = (),
+        dt_min: float | None = None,
     ) -> RunResult:
         """Advance to ``t_end`` [s]; write ``out`` (HDF5) if given.
 
@@ -238,7 +244,9 @@ class Simulation:
         parameter values (e.g. a calibrated alpha_ds), validated as a new model would be
         (default: the simulation's, or the checkpoint's). observers: more
         :class:`~jisph.observers.Observer` s, told after the run file, the progress bar and
-        the checkpoints.
+        the checkpoints. dt_min: the Δt floor [s]: a step whose adaptive Δt falls below it
+        stops the run with SimulationError naming the step, the time, the limiting criterion
+        and the fastest particle (default :meth:`dt_floor`; 0: none).
         """
         if not t_end > 0:
             raise ValueError(f"t_end = {t_end} must be > 0 (seconds)")
@@ -261,6 +269,9 @@ class Simulation:
             state, model = resume.state, resume.model if model is None else model
         state = self.initial_state() if state is None else state
         params = self.as_traced(self.model if model is None else model.validated())
+        dt_min = self.dt_floor(float(state.t)) if dt_min is None else float(dt_min)
+        if not dt_min >= 0:
+            raise ValueError(f"dt_min = {dt_min} must be >= 0 (seconds)")
         nbrs = self.nbrs if resume is None else resume.nbrs
         counters = LoopCounters()
         if resume is not None:
@@ -284,7 +295,7 @@ class Simulation:
                 active = infos.dt > 0
                 upto, error = check_chunk(self.search, self.scene, self.model.name, state,
                                           new_state, infos, active, on_cg_failure=on_cg_failure,
-                                          counters=counters)
+                                          counters=counters, dt_min=dt_min)
                 rows = records.add(infos, np.asarray(pvals), active, upto)
                 for o in watch:
                     o.steps(*rows)

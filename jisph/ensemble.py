@@ -15,9 +15,8 @@ keeps the ``lax.cond`` a real branch; inside it jax-md still decides per member,
 rebuilds exactly when it would alone. An overflow of the shared capacity in any member
 reallocates the template for all members and redoes the chunk.
 
-Calibration over layouts. :meth:`Ensemble.probe_loss` is the differentiable ensemble-mean
-probe loss (one vmapped rollout of every member, jax.checkpoint per step), which
-:func:`jisph.calibrate.calibrate` accepts in place of a single simulation's.
+Calibration over layouts: :meth:`Ensemble.probe_loss`, the ensemble-mean probe loss, goes to
+:func:`jisph.calibrate.calibrate` in place of a single simulation's.
 
 Devices. With more than one device (``jax.devices()``), the batch is split over a 1-D
 :class:`jax.sharding.Mesh` (axis ``"batch"``) with ``jax.shard_map``: each device advances
@@ -253,11 +252,8 @@ class Ensemble:
         def member(st, nb, params):
             return rollout(step, st, nb, params, n_steps, checkpoint_every=checkpoint_every)
 
-        def run(params):
-            return jax.vmap(member, in_axes=(0, 0, None), axis_name=MEMBER)(state0, nbrs0,
-                                                                           params)
-
-        return run
+        batched = jax.vmap(member, in_axes=(0, 0, None), axis_name=MEMBER)
+        return lambda params: batched(state0, nbrs0, params)
 
     def probe_history(self, model: Model, *, n_steps: int,
                       probe: str | Sequence[str] = "wall") -> np.ndarray:
@@ -303,6 +299,7 @@ class Ensemble:
         chunk_steps: int = 50,
         model: Model | None = None,
         on_cg_failure: str = "warn",
+        dt_min: float | None = None,
         metric: Callable[[Scene, RunResult], dict[str, float]] = default_metric,
     ) -> EnsembleResult:
         """Advance every member to ``t_end`` [s]; metrics per member and over the batch.
@@ -310,9 +307,8 @@ class Ensemble:
         chunk_steps: steps per jitted chunk (host checks in between); model: the ensemble's
         model with other parameter values, shared by every member (default the ensemble's);
         metric(scene, member RunResult) → name → value. Each member is checked as a single
-        run is (:func:`jisph.results.check_chunk`: non-finite state, PCG failures, as
-        on_cg_failure says, the search box, the tank walls); a failing member stops the
-        ensemble with the error, named by its index.
+        run is (:func:`jisph.results.check_chunk`, with on_cg_failure and dt_min as for
+        :meth:`Simulation.run`); a failing member stops the ensemble, named by its index.
         """
         if not t_end > 0:
             raise ValueError(f"t_end = {t_end} must be > 0 (seconds)")
@@ -323,6 +319,7 @@ class Ensemble:
             raise ValueError(f"t_end = {t_end} must be < {lim[0]} s for this scene: {lim[1]}")
         params = self.sim.as_traced(self.model if model is None else model.validated())
         b_real = self.size
+        floor = self.sim.dt_floor() if dt_min is None else float(dt_min)
         host_state = self._fetch(self.initial_state())
         state = self._place(host_state)
         template = self.template
@@ -362,6 +359,7 @@ class Ensemble:
                     jax.tree_util.tree_map(lambda x, b=b: x[b], old_host),
                     jax.tree_util.tree_map(lambda x, b=b: x[b], new_host),
                     info_b, active, on_cg_failure=on_cg_failure, counters=counters,
+                    dt_min=floor,
                 )
                 records[b].add(info_b, pvals[b], active, upto)
                 if error is not None:

@@ -160,11 +160,26 @@ class EnsembleResult:
 
 def check_chunk(search: NeighbourSearch, scene: Scene, model_name: str, state: SimState,
                 new_state: SimState, infos, active: np.ndarray, *, on_cg_failure: str,
-                counters: LoopCounters) -> tuple[int | None, Exception | None]:
-    """The host checks after a chunk (non-finite state, PCG failures, the search box, the tank
-    walls): (how many advancing steps to keep, None for all; the error to raise once they are
-    recorded, or None)."""
+                counters: LoopCounters, dt_min: float = 0.0) -> tuple[int | None, Exception | None]:
+    """The host checks after a chunk (non-finite state, a time step below ``dt_min`` [s], PCG
+    failures, the search box, the tank walls): (how many advancing steps to keep, None for all;
+    the error to raise once they are recorded, or None)."""
+    from jisph.timecontrol import LIMITS
+
     step0 = int(state.step)
+    small = infos.dt_nominal[active] < dt_min
+    if np.any(small):
+        k = int(np.argmax(small))
+        i = int(infos.fastest[active][k])
+        u = np.asarray(new_state.particles.u)[i]
+        r = np.asarray(new_state.particles.r)[i]
+        return k, SimulationError(
+            f"time step {float(infos.dt_nominal[active][k]):.3g} s below dt_min = {dt_min:.3g} s "
+            f"at step {step0 + k + 1}, t = {float(infos.t[active][k]):.6g} s (model {model_name}): "
+            f"limited by the {LIMITS[int(infos.dt_limit[active][k])]}; the fastest fluid "
+            f"particle was {i}, at the chunk's end at ({r[0]:.6g}, {r[1]:.6g}) with "
+            f"|u| = {float(np.linalg.norm(u)):.3g} m/s; records up to the previous step are kept"
+        )
     finite = infos.finite[active]
     if not np.all(finite):
         k = int(np.argmin(finite))

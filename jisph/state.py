@@ -59,3 +59,6 @@ class StepInfo(NamedTuple):
     ds_active_fraction: Array  # fraction of neighbour pairs DS acted on (0 without DS)
     min_det_m: Array  # min det M_i over fluid particles
     finite: Array  # bool: every state array finite
+    dt_nominal: Array  # the adaptive step before landing on t_end [s]
+    dt_limit: Array  # what limited it: an index in jisph.timecontrol.LIMITS
+    fastest: Array  # the fluid particle with the largest speed at the step's start

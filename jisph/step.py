@@ -93,8 +93,9 @@ def make_step(
         return jnp.asarray(gravity(t), dtype=dtype)
 
     def time_step(p: Particles, t):
+        """(Δt, what limited it: an index in timecontrol.LIMITS)."""
         if physics.dt is not None:
-            return jnp.asarray(physics.dt, dtype)
+            return jnp.asarray(physics.dt, dtype), jnp.asarray(3)
         return tc.time_step(p.u, lay.fluid, None if gravity is None else body_force(t),
                             courant=model.courant, dx=dx, h=h, nu=nu, dt_max=physics.dt_max)
 
@@ -151,7 +152,9 @@ def make_step(
                              "its parameters' values")
         pn = state.particles
         t = state.t
-        active, dt = landing(t, time_step(pn, t))
+        dt_nominal, dt_limit = time_step(pn, t)
+        active, dt = landing(t, dt_nominal)
+        fastest = jnp.argmax(jnp.where(lay.fluid, jnp.linalg.norm(pn.u, axis=1), -1.0))
 
         # 0–1: neighbours and ECS ingredients at level n (three passes: not worth packing)
         nbrs = update_nbrs(pn.r, nbrs)
@@ -238,6 +241,9 @@ def make_step(
             ds_active_fraction=ds_frac,
             min_det_m=jnp.min(jnp.where(lay.fluid, corr.det, jnp.inf)),
             finite=finite,
+            dt_nominal=jnp.where(active, dt_nominal, 0.0),
+            dt_limit=dt_limit,
+            fastest=fastest,
         )
         return out, nbrs, step_info, probe_values(new, out.body)
 

@@ -33,15 +33,48 @@ def land_on_end(t, dt_nominal, t_end: float, dtype):
     return active, jnp.where(active, remaining / nsub, dt_nominal)
 
 
+#: What limited a step (StepInfo.dt_limit): the velocity (C_u dx / max|u|), the viscosity
+#: (0.125 h²/ν), the body force (0.25 sqrt(h/|g|)), the scene's cap Δt_max or its fixed Δt.
+LIMITS = ("velocity", "viscosity", "body force", "dt_max")
+
+#: Default Δt floor of a run, as a fraction of the step at rest (see :func:`rest_time_step`).
+DT_MIN_FRACTION = 1e-3
+
+
 def time_step(u: Array, fluid: Array, g: Array | None, *, courant: float, dx: float,
               h: float, nu: float, dt_max: float):
-    """Δt = min(C_u dx/max|u|, 0.125h²/ν, 0.25 sqrt(h/|g|), Δt_max) (docs/method.md §4)."""
+    """(Δt, limit) with Δt = min(C_u dx/max|u|, 0.125h²/ν, 0.25 sqrt(h/|g|), Δt_max)
+    (docs/method.md §4) and limit the index in :data:`LIMITS` of the smallest."""
     umax = jnp.max(jnp.where(fluid, jnp.linalg.norm(u, axis=1), 0.0))
     tiny = jnp.asarray(1e-30, u.dtype)
-    dt = jnp.minimum(courant * dx / jnp.maximum(umax, tiny), dt_max)
+    inf = jnp.asarray(jnp.inf, u.dtype)
+    candidates = jnp.stack([
+        courant * dx / jnp.maximum(umax, tiny),
+        0.125 * h * h / nu if nu > 0 else inf,
+        inf if g is None else 0.25 * jnp.sqrt(h / jnp.maximum(jnp.linalg.norm(g), tiny)),
+        jnp.asarray(dt_max, u.dtype),
+    ])
+    return jnp.min(candidates), jnp.argmin(candidates)
+
+
+def rest_time_step(*, h: float, nu: float, g_max: float | None, dt_max: float) -> float:
+    """The adaptive step of fluid at rest [s]: the smallest of the viscous, force and Δt_max
+    limits (inf where none applies)."""
+    dt = float(dt_max)
     if nu > 0:
-        dt = jnp.minimum(dt, 0.125 * h * h / nu)
-    if g is not None:
-        amax = jnp.linalg.norm(g)
-        dt = jnp.minimum(dt, 0.25 * jnp.sqrt(h / jnp.maximum(amax, tiny)))
+        dt = min(dt, 0.125 * h * h / nu)
+    if g_max:
+        dt = min(dt, 0.25 * float(np.sqrt(h / g_max)))
     return dt
+
+
+def dt_floor(physics, *, h: float, nu: float, t: float = 0.0) -> float:
+    """The default Δt floor of a run [s]: :data:`DT_MIN_FRACTION` of the step at rest
+    (:func:`rest_time_step`, with the body force at time t); 0 for a fixed step or where no
+    limit applies at rest. physics: the scene's :class:`~jisph.physics.Physics`; h [m]; ν [m²/s]
+    (the fluid's plus the model's numerical viscosity)."""
+    if physics.dt is not None:
+        return 0.0
+    g = None if physics.gravity is None else float(np.linalg.norm(np.asarray(physics.gravity(t))))
+    rest = rest_time_step(h=h, nu=nu, g_max=g, dt_max=physics.dt_max)
+    return DT_MIN_FRACTION * rest if np.isfinite(rest) else 0.0

@@ -1,11 +1,15 @@
-"""jisph reproduce bench: the speed–accuracy grid writes its CSV and plot.
+"""jisph reproduce: the speed–accuracy grid and Table 1 write their CSV, plots and manifest.
 
 Also the regression test for a float32 hang: t_end = 0.005 s is not reachable by float32 sums of
 Δt, and the driver used to loop forever one ulp short of it.
 """
 
 import csv
+import json
 import math
+
+import numpy as np
+import pytest
 
 from jisph.cli import main
 
@@ -30,3 +34,16 @@ def test_bench_cli_writes_csv_and_plot(tmp_path):
 def test_bench_rejects_bad_resolution(capsys):
     assert main(["reproduce", "bench", "--resolutions", "2"]) == 2
     assert "resolutions" in capsys.readouterr().err
+
+
+def test_reproduce_table1_writes_its_table_series_and_manifest(tmp_path):
+    rc = main(["reproduce", "table1", "--dx", "0.02", "--t-end", "0.01", "--width", "0.2",
+               "--models", "MODEL1", "--cases", "CASE3", "--out", str(tmp_path)])
+    assert rc == 0
+    rows = list(csv.DictReader(open(tmp_path / "table1.csv")))
+    assert [(r["model"], r["case"]) for r in rows] == [("MODEL1", "CASE3")]
+    assert 0 < float(rows[0]["rmse_wall"]) < 0.1 * 1000 * 9.81 * 0.1
+    series = np.loadtxt(tmp_path / "series" / "MODEL1_CASE3.csv", delimiter=",", skiprows=1)
+    assert series.shape[1] == 4 and series[-1, 0] == pytest.approx(0.01)
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert manifest["command"].startswith("jisph reproduce table1") and manifest["dx"] == 0.02

@@ -289,3 +289,20 @@ def test_observers_see_the_run_and_can_stop_it():
         sim.run(0.02, chunk_steps=4, progress=False,
                 observers=[jisph.observers.StepBudget(4), stopper])
     assert stopper.events[-1] == "error"
+
+
+def test_a_time_step_below_the_floor_stops_the_run_and_says_why(tmp_path):
+    scene = small()
+    sim = jisph.Simulation(scene, jisph.MODEL1)
+    # at rest the step is the scene's cap; the default floor is 1e-3 of it
+    assert sim.dt_floor() == pytest.approx(1e-3 * scene.physics.dt_max)
+    with pytest.raises(jisph.SimulationError) as exc:
+        sim.run(0.02, progress=False, out=tmp_path / "run.h5",
+                dt_min=2 * scene.physics.dt_max)
+    msg = str(exc.value)
+    for words in ("below dt_min", "at step 1,", "limited by the dt_max", "fastest fluid particle"):
+        assert words in msg, msg
+    run = jisph.io.load(tmp_path / "run.h5")
+    assert len(run["probes"]["time"]) == 0 and len(run["snapshots"]["time"]) >= 1
+    with pytest.raises(ValueError, match="dt_min"):
+        sim.run(0.02, progress=False, dt_min=-1.0)

@@ -112,3 +112,15 @@ def test_sharded_equals_unsharded(ensemble_run, tmp_path):
         for k in m.probes:
             np.testing.assert_allclose(got[k][b], m.probes[k], rtol=1e-9, atol=1e-8)
         np.testing.assert_allclose(got["r"][b], m.state.particles.r, rtol=0, atol=1e-12)
+
+
+def test_float32_ensemble_lands_on_an_end_time_no_float32_sum_reaches():
+    """t_end = 0.0051 s is not a float32 sum of Δt = 0.5 ms steps: the shared end-of-run test
+    (8 ulps of the run's dtype) stops every member there instead of looping one ulp short."""
+    ens = Ensemble.from_seeds(og.build, [0, 1], MODEL3, dtype="float32", **KW)
+    res = ens.run(0.0051, chunk_steps=4)
+    for m in res.members:
+        assert m.time.dtype == np.float32
+        assert abs(float(m.time[-1]) - 0.0051) <= 8 * np.finfo(np.float32).eps * 0.0051
+        assert len(m.time) == 11  # ten full steps and a short last one
+    assert res.steps == 22

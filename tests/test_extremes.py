@@ -9,8 +9,9 @@ these tests pin:
 |---|---|
 | Courant 0.5, MODEL1, hydrostatic, Δt_max 2 ms (4× default), 0.3 s | bounded |
 | Courant 0.5 with DS (α_ds = 0.85) | refused at construction: C_u ≤ 1 − α_ds |
-| ε = 0.3, MODEL1, CASE4, 0.2 s | bounded: RMSE 79 Pa (relaxed layout) |
-| ε = 0.3, MODEL3, CASE4 | stops: a particle leaves the domain |
+| ε = 0.3, MODEL1, CASE4, 0.2 s | bounded: RMSE 35 Pa (relaxed layout, closest pair 0.9 dx) |
+| ε = 0.3, MODEL3, CASE4, 0.2 s | bounded: RMSE 35 Pa, 0.09 m/s (it left the domain before the
+  layout's separation pass: DS kicked the pairs it had left closer than α_ds dx) |
 | α_ds = 0.5, MODEL3, CASE4, 0.2 s | bounded: RMSE 14.4 Pa |
 | α_ds = 0.95 (C_u = 0.05), MODEL3, CASE4, 0.2 s | bounded but churning: RMSE 216 Pa, 2.1 m/s |
 | dx = H/5 | tests/test_stability.py (every model, CASE1/CASE4, 1 s) |
@@ -23,7 +24,6 @@ import pytest
 
 import jisph
 from jisph.driver import Simulation
-from jisph.neighbours import DomainError
 from jisph.scenes import hydrostatic
 from jisph.scenes import oscillating_gravity as og
 
@@ -55,13 +55,16 @@ def test_courant_half_with_ds_is_refused():
 def test_irregularity_03_without_ds_stays_bounded():
     sc = og.build(model=M1, case="CASE4", jitter=0.3, **TANK)
     res = _run(M1, sc, 0.2)
-    assert res.rmse("wall", sc.theory["wall"]) < 800.0
+    assert res.rmse("wall", sc.theory["wall"]) < 80.0  # measured 34.8
 
 
-def test_irregularity_03_with_ds_stops_with_a_diagnostic():
+def test_irregularity_03_with_ds_stays_bounded():
     sc = og.build(model=M3, case="CASE4", jitter=0.3, **TANK)
-    with pytest.raises(DomainError, match=r"outside the neighbour-search box .* at step \d+, t = "):
-        Simulation(sc, M3).run(0.2, progress=False, chunk_steps=100)
+    assert sc.config["relaxation"]["closest_pair_dx_after"] >= 0.9 - 1e-4
+    res = _run(M3, sc, 0.2)
+    assert res.time[-1] == pytest.approx(0.2)
+    assert res.rmse("wall", sc.theory["wall"]) < 60.0  # measured 35.1
+    assert res.info["max_speed"].max() < 0.2  # measured 0.094
 
 
 def test_alpha_ds_half_stays_bounded():

@@ -124,11 +124,22 @@ def test_gc_gradient_of_the_hydrostatic_field_is_gravity(tank):
 def test_time_step_takes_the_smallest_limit():
     u = jnp.array([[0.0, 2.0], [0.0, 0.0]])
     fluid = jnp.array([True, False])
-    dt = tc.time_step(u, fluid, jnp.array([0.0, -G]), courant=0.1, dx=0.01, h=0.014, nu=0.0,
-                      dt_max=1.0)
+    dt, limit = tc.time_step(u, fluid, jnp.array([0.0, -G]), courant=0.1, dx=0.01, h=0.014,
+                             nu=0.0, dt_max=1.0)
     assert float(dt) == pytest.approx(0.1 * 0.01 / 2.0)
-    dt = tc.time_step(u * 0, fluid, None, courant=0.1, dx=0.01, h=0.014, nu=1e-6, dt_max=1.0)
-    assert float(dt) == pytest.approx(min(1.0, 0.125 * 0.014**2 / 1e-6))
+    assert tc.LIMITS[int(limit)] == "velocity"
+    dt, limit = tc.time_step(u * 0, fluid, None, courant=0.1, dx=0.01, h=0.014, nu=1e-6,
+                             dt_max=1.0)
+    assert float(dt) == 1.0 and tc.LIMITS[int(limit)] == "dt_max"  # 0.125 h²/ν = 24.5 s
+    dt, limit = tc.time_step(u * 0, fluid, None, courant=0.1, dx=0.01, h=0.014, nu=1e-4,
+                             dt_max=1.0)
+    assert float(dt) == pytest.approx(0.125 * 0.014**2 / 1e-4)
+    assert tc.LIMITS[int(limit)] == "viscosity"
+    dt, limit = tc.time_step(u * 0, fluid, jnp.array([0.0, -G]), courant=0.1, dx=0.01, h=0.014,
+                             nu=0.0, dt_max=1.0)
+    assert float(dt) == pytest.approx(0.25 * np.sqrt(0.014 / G))
+    assert tc.LIMITS[int(limit)] == "body force"
+    assert tc.rest_time_step(h=0.014, nu=0.0, g_max=G, dt_max=1.0) == pytest.approx(float(dt))
 
 
 @pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])

@@ -125,6 +125,7 @@ def reproduce(
             )
             rows.append(row)
             _write_csv(out, rows)  # after every run: a stopped reproduction keeps its rows
+            _write_series(out, row)
     total = time.perf_counter() - t0
     _write_csv(out, rows)
     _markdown(out / "table1.md", rows, models, cases, dx=dx, t_end=t_end, dtype=dtype, total=total,
@@ -163,6 +164,18 @@ def _write_csv(out: Path, rows: list[dict]) -> None:
         w.writeheader()
         for r in rows:
             w.writerow({k: r.get(k, "") for k in keys})
+
+
+def _write_series(out: Path, row: dict) -> None:
+    """series/<model>_<case>.csv: t [s], the wall particle's and the probe's pressure and the
+    theory [Pa], so that tables merged from separate reproductions can still be plotted."""
+    if "_series" not in row:
+        return
+    t, pw, pi, th, _ = row["_series"]
+    (out / "series").mkdir(exist_ok=True)
+    np.savetxt(out / "series" / f"{row['model']}_{row['case']}.csv",
+               np.column_stack([t, pw, pi, th]), delimiter=",", comments="",
+               header="t_s,p_wall_Pa,p_probe_Pa,p_theory_Pa")
 
 
 def _markdown(path, rows, models, cases, *, dx, t_end, dtype, total, overrides=None):
@@ -213,7 +226,8 @@ def _figures(out: Path, rows) -> None:
             ax.plot(t, pw, lw=0.7, label=f"{r['model']} ({r['rmse_wall']:.1f} Pa)")
         ax.set_title(c)
         ax.set_ylabel("p bottom [Pa]")
-        ax.legend(fontsize=7, ncol=3)
+        if theory_drawn:
+            ax.legend(fontsize=7, ncol=3)
     axes[-1, 0].set_xlabel("t [s]")
     fig.tight_layout()
     fig.savefig(out / "table1_pressure.png", dpi=110)
