@@ -57,6 +57,9 @@ def _parse_override(items: list[str]) -> dict:
         if low in ("true", "false"):
             out[key] = low == "true"
             continue
+        if low == "none":
+            out[key] = None
+            continue
         try:
             out[key] = float(value)
         except ValueError:

@@ -11,6 +11,9 @@ carries at a chunk boundary::
     /state/particles/<f>    every Particles field (r [m], u [m/s], p [Pa], rho, m, kind, d0,
                             surface), in the run's dtype
     /state/t [s], /state/step
+    /state/body/<f>         in scenes with a rigid body: every RigidBody field (centre [m],
+                            theta [rad], velocity [m/s], omega [rad/s], accel, force [N/m],
+                            torque [N m/m], offset [m])
     /neighbours/idx, /neighbours/reference_position, /neighbours/error_code
                             attrs max_occupancy, cell_list_capacity (-1: none), format
 
@@ -40,6 +43,7 @@ from jax_md.partition import PartitionError
 
 from jisph._version import __version__
 from jisph.model import PARAMETERS, Model
+from jisph.rigid import RigidBody
 from jisph.state import Particles, SimState
 
 if TYPE_CHECKING:
@@ -128,9 +132,6 @@ def save_checkpoint(
     writer: the run's open file, whose committed rows (or n_steps / n_snapshots) belong to
     ``state``. Raises OSError naming the path when it cannot be written.
     """
-    if state.body is not None:
-        # the rigid body's state is not part of the checkpoint format yet
-        raise NotImplementedError("checkpoints of scenes with a rigid body are not supported")
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     try:
@@ -168,6 +169,10 @@ def save_checkpoint(
             pg.create_dataset(k, data=np.asarray(v))
         g.create_dataset("t", data=np.asarray(state.t))
         g.create_dataset("step", data=np.asarray(state.step))
+        if state.body is not None:
+            bg = g.create_group("body")
+            for k, v in state.body._asdict().items():
+                bg.create_dataset(k, data=np.asarray(v))
         ng = f.create_group("neighbours")
         ng.create_dataset("idx", data=np.asarray(nbrs.idx))
         ng.create_dataset("reference_position", data=np.asarray(nbrs.reference_position))
@@ -182,7 +187,8 @@ def save_checkpoint(
 
 
 def read_checkpoint(path: PathLike) -> dict:
-    """A checkpoint file as ``{"attrs", "particles", "t", "step", "neighbours"}`` (NumPy).
+    """A checkpoint file as ``{"attrs", "particles", "t", "step", "body", "neighbours"}``
+    (NumPy; "body" is None for a scene without a rigid body).
 
     Raises FileNotFoundError for a missing file and :class:`CheckpointError` (a ValueError),
     naming the file and key, for a file that is not HDF5, not a checkpoint, or incomplete.
@@ -213,12 +219,18 @@ def read_checkpoint(path: PathLike) -> dict:
         for key in ("config", "t_end", "chunk_steps", "params", "n_steps", "n_snapshots"):
             if key not in attrs:
                 raise CheckpointError(f"{path} lacks the root attribute {key!r}")
+        if "state/body" in f:
+            for k in RigidBody._fields:
+                if f"state/body/{k}" not in f:
+                    raise CheckpointError(f"{path} lacks /state/body/{k} (a damaged checkpoint)")
         try:
             return {
                 "attrs": attrs,
                 "particles": {k: f[f"state/particles/{k}"][()] for k in Particles._fields},
                 "t": f["state/t"][()],
                 "step": f["state/step"][()],
+                "body": ({k: f[f"state/body/{k}"][()] for k in f["state/body"]}
+                         if "state/body" in f else None),
                 "neighbours": {
                     **{k: f[f"neighbours/{k}"][()] for k in f["neighbours"]},
                     **{k: f["neighbours"].attrs[k] for k in f["neighbours"].attrs},
@@ -269,7 +281,15 @@ def load_checkpoint(path: PathLike, sim: Simulation, *, chunk_steps: int | None 
             f"{path}: /state/particles/r has dtype {parts.r.dtype}, the simulation uses "
             f"{jnp.dtype(sim.dtype)}"
         )
-    state = SimState(particles=parts, t=jnp.asarray(ck["t"]), step=jnp.asarray(ck["step"]))
+    body = None
+    if sim.scene.body is not None:
+        if ck["body"] is None:
+            raise CheckpointError(f"{path} lacks /state/body, but the scene has a rigid body")
+        body = RigidBody(**{k: jnp.asarray(ck["body"][k]) for k in RigidBody._fields})
+    elif ck["body"] is not None:
+        raise CheckpointError(f"{path} holds a rigid body (/state/body), the scene has none")
+    state = SimState(particles=parts, t=jnp.asarray(ck["t"]), step=jnp.asarray(ck["step"]),
+                     body=body)
     nb = ck["neighbours"]
     fresh = sim.search.allocate(parts.r)
     if fresh.format.name != nb.get("format", fresh.format.name):

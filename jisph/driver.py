@@ -10,7 +10,6 @@ progress bar and checkpoints observe the loop (jisph.observers).
 from __future__ import annotations
 
 import json
-import time as _time
 from collections.abc import Sequence
 
 import jax
@@ -23,7 +22,6 @@ from jisph.kernel import lattice_sum
 from jisph.model import MODEL1, Model
 from jisph.neighbours import NeighbourSearch, default_skin
 from jisph.observers import Checkpointing, LoopCounters, Observer, ProgressBar, RunFile
-from jisph.ppe import free_surface
 from jisph.results import (
     CGWarning,
     RunRecords,
@@ -33,7 +31,7 @@ from jisph.results import (
     check_chunk,
     wall_crossing,
 )
-from jisph.rollout import build_step, rollout
+from jisph.rollout import Executables, build_step, rollout
 from jisph.scenes.builder import Scene
 from jisph.state import Kind, Particles, SimState, StepInfo
 from jisph.timecontrol import dt_floor, finished
@@ -109,18 +107,15 @@ class Simulation:
         self.nbrs = self.search.allocate(self.particles.r)
         self._check_free_surface()
         self._chunks: dict = {}
+        self._executables = Executables()
         self._extra_capacity = 0
 
     def _check_free_surface(self) -> None:
+        """Keep the initial summation density; a domain without any free surface is allowed:
+        the PPE then keeps each closed volume's mean pressure (docs/method.md §5.6)."""
         pr = ops.make_pairs(self.particles.r, self.nbrs.idx, self.h)
         rho = ops.summation_density(pr, self.particles.m, self.h)
-        surf = free_surface(rho, self.particles.kind, self.model.beta, self.scene.physics.rho0)
         self.initial_density = np.asarray(rho)
-        if not bool(jnp.any(surf)):
-            raise ValueError(
-                "the domain has no free surface (no particle with ρ < β ρ0): the PPE would be "
-                "singular; leave an open surface or lower beta"
-            )
 
     def initial_state(self) -> SimState:
         body = None
@@ -286,8 +281,10 @@ class Simulation:
             for o in watch:
                 o.start(state, nbrs, counters)
             while not finished(float(state.t), t_end, self.dtype):
-                new_state, new_nbrs, infos, pvals = self.chunk_fn(t_end, chunk_steps)(
-                    state, nbrs, params)
+                compiled = self._executables.compile_seconds
+                new_state, new_nbrs, infos, pvals = self._executables(
+                    self.chunk_fn(t_end, chunk_steps), state, nbrs, params)
+                counters.compile_seconds += self._executables.compile_seconds - compiled
                 if bool(new_nbrs.did_buffer_overflow):
                     nbrs = self._reallocate(state, nbrs, counters)
                     continue  # redo the chunk with the larger list
@@ -315,8 +312,9 @@ class Simulation:
                 o.close(status, counters)
         self.nbrs = nbrs
         return RunResult(
-            **records.result(), state=state, wall_seconds=_time.perf_counter() - counters.started,
-            steps=counters.steps, path=None if out is None else str(out),
+            **records.result(), state=state, wall_seconds=counters.elapsed(),
+            compile_seconds=counters.compile_seconds, steps=counters.steps,
+            path=None if out is None else str(out),
             cg_failures=counters.cg_failures, reallocations=counters.reallocations,
         )
 

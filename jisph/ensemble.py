@@ -62,7 +62,7 @@ from jisph.results import (
     check_chunk,
     default_metric,
 )
-from jisph.rollout import build_step, rollout
+from jisph.rollout import Executables, build_step, rollout
 from jisph.scenes.builder import Scene
 from jisph.state import SimState
 from jisph.timecontrol import finished
@@ -143,6 +143,7 @@ class Ensemble:
         self.template = self._allocate_template()
         self.nbrs = None  # the batched lists at the end of the last run
         self._chunks: dict = {}
+        self._executables = Executables()
 
     @classmethod
     def from_seeds(
@@ -334,11 +335,10 @@ class Ensemble:
                 break
             cap = (template.max_occupancy, template.cell_list_capacity)
             chunk = self._chunk_fn(t_end, chunk_steps, cap)
-            tc = _time.perf_counter()
-            new_state, new_nbrs, infos, pvals = chunk(state, nbrs, params)
+            before = self._executables.compile_seconds
+            new_state, new_nbrs, infos, pvals = self._executables(chunk, state, nbrs, params)
+            compile_s += self._executables.compile_seconds - before
             overflow = self._fetch(new_nbrs.did_buffer_overflow)
-            if not compile_s:
-                compile_s = _time.perf_counter() - tc
             if np.any(overflow):
                 counters.reallocations += 1
                 if counters.reallocations > 20:
@@ -368,12 +368,13 @@ class Ensemble:
             state, nbrs = new_state, new_nbrs
             if not np.any(infos.dt[:b_real] > 0):  # no member advances: all are at t_end
                 break
-        wall = _time.perf_counter() - t0
+        wall = _time.perf_counter() - t0 - compile_s
         self.nbrs = nbrs
         final = self._fetch(state)
         members = [
             RunResult(**rec.result(), state=jax.tree_util.tree_map(lambda x, b=b: x[b], final),
-                      wall_seconds=wall, steps=len(rec.result()["time"]))
+                      wall_seconds=wall, compile_seconds=compile_s,
+                      steps=len(rec.result()["time"]))
             for b, rec in enumerate(records)
         ]
         keys: list[str] = []

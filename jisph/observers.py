@@ -33,13 +33,19 @@ class LoopCounters:
 
     steps: accepted steps in this call; cg_failures: PCG solves that missed their tolerance;
     reallocations: neighbour-list reallocations (both over the whole run, a restart
-    included); started: wall-clock start of this call (perf_counter, s).
+    included); started: wall-clock start of this call (perf_counter, s); compile_seconds:
+    of the time since, the seconds spent compiling (or loading compiled) chunks.
     """
 
     steps: int = 0
     cg_failures: int = 0
     reallocations: int = 0
     started: float = field(default_factory=_time.perf_counter)
+    compile_seconds: float = 0.0
+
+    def elapsed(self) -> float:
+        """Wall-clock seconds of this call so far, compilation excluded."""
+        return _time.perf_counter() - self.started - self.compile_seconds
 
 
 class Observer:
@@ -101,8 +107,8 @@ class RunFile(Observer):
 
 
 class ProgressBar(Observer):
-    """A tqdm bar over simulated time, with steps/s (after the first, compiling chunk) and the
-    mean PCG iterations of the last chunk."""
+    """A tqdm bar over simulated time, with steps/s (compilation excluded) and the mean PCG
+    iterations of the last chunk."""
 
     def __init__(self, t_end: float, desc: str) -> None:
         from tqdm.auto import tqdm
@@ -114,10 +120,12 @@ class ProgressBar(Observer):
         )
 
     def chunk(self, state, nbrs, info, counters):
-        el = _time.perf_counter() - counters.started
+        el = counters.elapsed()
         self.bar.n = min(float(state.t), self.t_end)
         cg = np.mean(info["cg_iters"]) if len(info["cg_iters"]) else 0.0
-        self.bar.set_postfix_str(f"{counters.steps / el:.1f} steps/s, CG {cg:.0f} it")
+        sps = counters.steps / el if el > 0 else float("nan")
+        self.bar.set_postfix_str(f"{sps:.1f} steps/s, CG {cg:.0f} it, "
+                                 f"compile {counters.compile_seconds:.1f} s")
 
     def close(self, status, counters):
         self.bar.close()

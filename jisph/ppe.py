@@ -7,6 +7,13 @@ a hydrostatic extrapolation after the solve. The operator K = −A is symmetric 
 definite after the Dirichlet elimination, so Jacobi-preconditioned CG applies. The solve is
 wrapped in ``lax.custom_linear_solve``: its derivative is another (transposed) solve, never
 an unrolled loop.
+
+A connected set of unknowns with no Dirichlet row in reach (a closed box full of fluid, a
+pocket trapped under a body) makes K singular: its pressure is fixed only up to a constant.
+:func:`isolated_components` finds such sets inside the step by label propagation over the
+stencil, and the solve gives each of them the mean-pressure constraint (docs/method.md §5.6):
+the component's mean source is removed (an incompressible closed volume cannot change), a
+rank-one term makes K definite on it, and its mean pressure is kept at the previous step's.
 """
 
 from __future__ import annotations
@@ -25,6 +32,18 @@ class SolveInfo(NamedTuple):
     iterations: Array
     residual: Array  # ‖b − Kx‖ / ‖b‖
     converged: Array
+    isolated: Array  # connected sets of unknowns without a Dirichlet row (docs/method.md §5.6)
+
+
+class Components(NamedTuple):
+    """Connected sets of PPE unknowns: label (N,), the smallest unknown index of each
+    particle's set (N for non-unknowns); isolated (N,): in a set with no Dirichlet row in
+    reach; count: how many such sets; size (N,): each isolated particle's set size."""
+
+    label: Array
+    isolated: Array
+    count: Array
+    size: Array
 
 
 def free_surface(rho: Array, kind: Array, beta, rho0: float) -> Array:
@@ -78,13 +97,76 @@ def full_laplacian(a: Array, j: Array, y: Array) -> Array:
     return jnp.sum(a, axis=1) * y - jnp.sum(a * gather(y, j), axis=1)
 
 
-def make_operator(sys: System):
-    """K_red x (SPD), and its diagonal for Jacobi. Non-unknown rows are the identity."""
+def isolated_components(sys: System) -> Components:
+    """The connected sets of unknowns of ``sys`` that no Dirichlet row reaches (docs/method.md
+    §5.6), by min-label propagation with pointer jumping over the stencil's pairs."""
+    n = sys.unknown.shape[0]
+    idx = jnp.arange(n)
+    owner = sys.group if sys.lump else idx  # a lumped dummy's row belongs to its wall's row
+    unknown_x = _expand(sys, sys.unknown.astype(jnp.int32)) > 0
+    row_ok = sys.unknown[owner]
+    near = (sys.a != 0) & row_ok[:, None] & (sys.j < n)
+    edge = near & gather(unknown_x, sys.j)
+    target = gather(owner, sys.j)
+    anchored = jnp.any(near & ~gather(unknown_x, sys.j), axis=1)
+    if sys.mirror is not None:
+        anchored = anchored | (sys.mirror > 0)
+    anchored = jnp.zeros(n, bool).at[owner].max(anchored)
+    lab0 = jnp.where(sys.unknown, idx, n)
+
+    def sweep(lab):
+        # neighbour lists are symmetric, so gathering covers both directions of a pair; only
+        # a lumped dummy's pairs are seen from the dummy's row and must reach its wall's row
+        cand = jnp.min(jnp.where(edge, gather(lab, target), n), axis=1)
+        new = lab.at[owner].min(cand) if sys.lump else jnp.minimum(lab, cand)
+        return jnp.where(sys.unknown, new[jnp.minimum(new, n - 1)], n)
+
+    def cond(s):
+        return s[1]
+
+    def body(s):
+        lab, _ = s
+        new = sweep(lab)
+        return new, jnp.any(new != lab)
+
+    label, _ = lax.while_loop(cond, body, (lab0, jnp.asarray(True)))
+    safe = jnp.minimum(label, n - 1)
+    has_anchor = jnp.zeros(n, bool).at[safe].max(anchored & sys.unknown)
+    isolated = sys.unknown & ~has_anchor[safe]
+    size = jax.ops.segment_sum(isolated.astype(jnp.int32), safe, n)[safe]
+    count = jnp.sum(isolated & (label == idx))
+    return Components(label=label, isolated=isolated, count=count,
+                      size=jnp.where(isolated, size, 0))
+
+
+def _component_mean(comp: Components, x: Array, among: Array | None = None) -> Array:
+    """Each isolated particle's set mean of x (0 elsewhere); with ``among`` (N,) bool, the
+    mean over the set's members that are ``among`` (over all members where none is)."""
+    n = x.shape[0]
+    safe = jnp.minimum(comp.label, n - 1)
+    if among is None:
+        total = jax.ops.segment_sum(jnp.where(comp.isolated, x, 0.0), safe, n)[safe]
+        return jnp.where(comp.isolated, total / jnp.maximum(comp.size, 1), 0.0)
+    sel = comp.isolated & among
+    count = jax.ops.segment_sum(sel.astype(x.dtype), safe, n)[safe]
+    total = jax.ops.segment_sum(jnp.where(sel, x, 0.0), safe, n)[safe]
+    mean_sel = total / jnp.maximum(count, 1)
+    return jnp.where(count > 0, mean_sel, _component_mean(comp, x))
+
+
+def make_operator(sys: System, comp: Components | None = None):
+    """K_red x (SPD), and its diagonal for Jacobi. Non-unknown rows are the identity. With
+    ``comp``, each isolated set gets the rank-one term s_c 1 1ᵀ/n_c (s_c its mean diagonal),
+    which makes K definite there without changing its solution of zero set mean."""
+    weight = None
 
     def matvec(x: Array) -> Array:
         z = _restrict(sys, full_laplacian(sys.a, sys.j, _expand(sys, x)))
         if sys.mirror is not None:
             z = z + sys.mirror * x
+        if weight is not None:
+            z = z + lax.cond(comp.count > 0, lambda: weight * _component_mean(comp, x),
+                             lambda: jnp.zeros_like(z))
         return jnp.where(sys.unknown, z, x)
 
     if sys.lump:
@@ -94,6 +176,9 @@ def make_operator(sys: System):
     diag = _restrict(sys, jnp.sum(cross, axis=1))
     if sys.mirror is not None:
         diag = diag + sys.mirror
+    if comp is not None:
+        weight = lax.stop_gradient(jnp.where(comp.isolated, _component_mean(comp, diag), 0.0))
+        diag = diag + weight / jnp.maximum(comp.size, 1)
     return matvec, jnp.where(sys.unknown, diag, 1.0)
 
 
@@ -136,18 +221,25 @@ def pcg(matvec, b: Array, x0: Array, diag: Array, *, tol: float, maxiter: int):
 
     x, r, _, _, k = lax.while_loop(cond, body_cg, state)
     res = jnp.sqrt(jnp.vdot(r, r)) / jnp.maximum(bnorm, tiny)
-    return x, SolveInfo(iterations=k, residual=res, converged=res <= tol)
+    return x, SolveInfo(iterations=k, residual=res, converged=res <= tol,
+                        isolated=jnp.asarray(0, jnp.int32))
 
 
-def solve(sys: System, source: Array, offset: Array, x0: Array, *, tol: float, maxiter: int):
+def solve(sys: System, source: Array, offset: Array, x0: Array, *, tol: float, maxiter: int,
+          mean_of: Array | None = None):
     """Pressure for the PPE Σ_j a_ij (p_j − p_i) = S_i, warm-started from x0.
 
     offset: the dummies' c_d (zero elsewhere). Differentiated implicitly: the derivative of
-    the solve is a second PCG solve with the (symmetric) operator.
+    the solve is a second PCG solve with the (symmetric) operator. A set of unknowns that no
+    Dirichlet row reaches keeps the mean pressure it had in x0 (docs/method.md §5.6), over its
+    members that are ``mean_of`` (N,) bool (e.g. the fluid; None: all of them).
     """
-    matvec, diag = make_operator(sys)
+    comp = isolated_components(sys)
+    matvec, diag = make_operator(sys, comp)
     rhs = reduce_rhs(sys, source, offset)
+    rhs = rhs - _component_mean(comp, rhs)  # the consistent part of an isolated set's source
     x0 = lax.stop_gradient(jnp.where(sys.unknown, x0, 0.0))
+    previous_mean = _component_mean(comp, x0, mean_of)
     diag_c = lax.stop_gradient(diag)
 
     def fwd_solve(mv, b):
@@ -159,6 +251,8 @@ def solve(sys: System, source: Array, offset: Array, x0: Array, *, tol: float, m
     x, info = lax.custom_linear_solve(
         matvec, rhs, fwd_solve, adj_solve, symmetric=True, has_aux=True
     )
+    x = x - _component_mean(comp, x, mean_of) + previous_mean
+    info = info._replace(isolated=comp.count.astype(jnp.int32))
     return expand_solution(sys, x, offset), jax.tree_util.tree_map(lax.stop_gradient, info)
 
 

@@ -28,31 +28,46 @@ class WallCrossingError(SimulationError):
     """A fluid particle went through a tank wall (a blow-up: walls are impermeable)."""
 
 
-def wall_crossing(r: np.ndarray, kind: np.ndarray, tank: dict | None) -> str | None:
+def wall_crossing(r: np.ndarray, kind: np.ndarray, tank: dict | list | None) -> str | None:
     """Which fluid particle, if any, is past a tank wall line below the wall top (or anywhere,
     for a closed tank), described in words; None when every fluid particle is inside.
+    ``tank``: a scene's tank (config["tank"]), or the list of its tanks (config["tanks"]); with
+    several, a particle is past a wall when it is inside none of them.
 
     A particle that went over the top of an open tank and fell outside is past the line too:
     either way the fluid has left the tank, which no scene here expects.
     """
-    if tank is None:
+    if not tank:
         return None
-    x0, y0 = tank["x0"], tank["y0"]
-    x1, y1 = x0 + tank["width"], y0 + tank["height"]
-    rf = r[kind == Kind.FLUID]
-    below_top = np.ones(len(rf), bool) if tank.get("closed") else rf[:, 1] < y1
-    sides = {
-        "left": (rf[:, 0] < x0) & below_top,
-        "right": (rf[:, 0] > x1) & below_top,
-        "bottom": rf[:, 1] < y0,
-    }
-    if tank.get("closed"):
-        sides["lid"] = rf[:, 1] > y1
-    for name, bad in sides.items():
-        if np.any(bad):
-            i = int(np.flatnonzero(kind == Kind.FLUID)[np.argmax(bad)])
-            return f"fluid particle {i} at ({r[i, 0]:.6g}, {r[i, 1]:.6g}) is past the {name} wall"
-    return None
+    tanks = [tank] if isinstance(tank, dict) else list(tank)
+    fluid_i = np.flatnonzero(kind == Kind.FLUID)
+    rf = r[fluid_i]
+    inside_one = np.zeros(len(rf), bool)
+    first: dict[str, np.ndarray] = {}
+    for tk in tanks:
+        x0, y0 = tk["x0"], tk["y0"]
+        x1, y1 = x0 + tk["width"], y0 + tk["height"]
+        below_top = np.ones(len(rf), bool) if tk.get("closed") else rf[:, 1] < y1
+        sides = {
+            "left": (rf[:, 0] < x0) & below_top,
+            "right": (rf[:, 0] > x1) & below_top,
+            "bottom": rf[:, 1] < y0,
+        }
+        if tk.get("closed"):
+            sides["lid"] = rf[:, 1] > y1
+        bad = np.zeros(len(rf), bool)
+        for name, b in sides.items():
+            bad |= b
+            first.setdefault(name, np.zeros(len(rf), bool))
+            first[name] |= b
+        inside_one |= ~bad
+    crossed = ~inside_one
+    if not np.any(crossed):
+        return None
+    k = int(np.argmax(crossed))
+    i = int(fluid_i[k])
+    name = next(n for n, b in first.items() if b[k])
+    return f"fluid particle {i} at ({r[i, 0]:.6g}, {r[i, 1]:.6g}) is past the {name} wall"
 
 
 class CGWarning(UserWarning):
@@ -61,7 +76,9 @@ class CGWarning(UserWarning):
 
 @dataclass
 class RunResult:
-    """What a run returns. time [s] (T,); probes name → (T,) [Pa]; info field → (T,)."""
+    """What a run returns. time [s] (T,); probes name → (T,) [Pa]; info field → (T,);
+    wall_seconds: the run's wall-clock time without compilation; compile_seconds: the time
+    spent compiling (or loading from JAX's persistent cache) its chunks."""
 
     time: np.ndarray
     probes: dict
@@ -73,9 +90,11 @@ class RunResult:
     cg_failures: int = 0
     reallocations: int = 0
     extra: dict = field(default_factory=dict)
+    compile_seconds: float = 0.0
 
     @property
     def steps_per_second(self) -> float:
+        """Accepted steps per wall-clock second, compilation excluded."""
         return self.steps / self.wall_seconds if self.wall_seconds > 0 else float("nan")
 
     def rmse(self, name: str, theory, t_min: float = 0.0) -> float:
@@ -129,7 +148,7 @@ class EnsembleResult:
 
     metrics: name → (B,) values over the members; mean/std: name → the mean and the standard
     deviation (ddof = 1; 0 for one member) over the members; wall_seconds: the whole run,
-    compile included; compile_seconds: of that, the first chunk's (compile + run).
+    compilation excluded; compile_seconds: the time spent compiling (or loading) its chunks.
     """
 
     members: list[RunResult]
@@ -208,7 +227,8 @@ def check_chunk(search: NeighbourSearch, scene: Scene, model_name: str, state: S
                           "this chunk: the run has most likely blown up")
         err.__cause__ = exc
         return None, err
-    crossed = wall_crossing(r_new, scene.kind, scene.config.get("tank"))
+    crossed = wall_crossing(r_new, scene.kind,
+                            scene.config.get("tanks") or scene.config.get("tank"))
     if crossed is not None:
         return None, WallCrossingError(
             f"{crossed}{where} (model {model_name}): the run has blown up; records "

@@ -8,6 +8,7 @@ through these two functions.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 
 import jax
@@ -17,7 +18,7 @@ from jisph.model import Model
 from jisph.state import SimState
 from jisph.step import make_step
 
-__all__ = ["build_step", "rollout"]
+__all__ = ["Executables", "build_step", "rollout"]
 
 
 def build_step(
@@ -112,3 +113,28 @@ def rollout(
         parts.append((infos, pvals))
     infos, pvals = jax.tree_util.tree_map(lambda *a: jnp.concatenate(a), *parts)
     return state, nbrs, infos, pvals
+
+
+class Executables:
+    """Ahead-of-time compiled calls of jitted functions, one per function and argument
+    signature, with the seconds spent compiling (or loading from JAX's persistent cache), so
+    that a run can report its speed without compilation."""
+
+    def __init__(self) -> None:
+        self._cache: dict = {}
+        self.compile_seconds = 0.0
+
+    def __call__(self, fn: Callable, *args):
+        """``fn(*args)``, through an executable compiled for ``args``' shapes and dtypes."""
+        if not hasattr(fn, "lower"):  # not a jitted function: call it as it is
+            return fn(*args)
+        leaves, tree = jax.tree_util.tree_flatten(args)
+        key = (fn, tree, tuple((jnp.shape(x), jnp.result_type(x), getattr(x, "weak_type", False),
+                                getattr(x, "sharding", None)) for x in leaves))
+        exe = self._cache.get(key)
+        if exe is None:
+            t0 = time.perf_counter()
+            exe = fn.lower(*args).compile()
+            self.compile_seconds += time.perf_counter() - t0
+            self._cache[key] = exe
+        return exe(*args)

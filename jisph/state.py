@@ -62,3 +62,4 @@ class StepInfo(NamedTuple):
     dt_nominal: Array  # the adaptive step before landing on t_end [s]
     dt_limit: Array  # what limited it: an index in jisph.timecontrol.LIMITS
     fastest: Array  # the fluid particle with the largest speed at the step's start
+    n_isolated: Array  # connected sets of PPE unknowns with no Dirichlet row (mean-constrained)

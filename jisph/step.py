@@ -140,7 +140,8 @@ def make_step(
                                       det_min=model.det_min, g=g, body_state=body_st,
                                       mode=model.wall_continuation)
             offset = jnp.where(wc.dry, sg.continue_pressure(wc, pr, pn.p, r_star, lay), offset)
-        p_new, info = ppe.solve(system, source, offset, pn.p, tol=tol, maxiter=physics.cg_maxiter)
+        p_new, info = ppe.solve(system, source, offset, pn.p, tol=tol, maxiter=physics.cg_maxiter,
+                                mean_of=lay.fluid)
         if model.clamp_negative:
             p_new = jnp.maximum(p_new, 0.0)
         return p_new, info, wc, near
@@ -244,6 +245,7 @@ def make_step(
             dt_nominal=jnp.where(active, dt_nominal, 0.0),
             dt_limit=dt_limit,
             fastest=fastest,
+            n_isolated=info.isolated,
         )
         return out, nbrs, step_info, probe_values(new, out.body)
 

@@ -194,3 +194,46 @@ def test_bad_checkpoints_fail_clearly(fresh, straight, tmp_path):
         sim.run(T_END, checkpoint=tmp_path / "c.h5", checkpoint_every=-1, progress=False)
     with pytest.raises(OSError, match="cannot write the checkpoint .*: it is a directory"):
         sim.run(T_END, checkpoint=tmp_path, progress=False)
+
+
+def test_a_floating_body_restarts_bit_for_bit(tmp_path, monkeypatch):
+    from jisph.scenes import floating_cylinder
+
+    scene = floating_cylinder.build(model=jisph.MODEL1, dx=floating_cylinder.RADIUS / 4,
+                                    width=0.6, depth=0.25)
+    kw = dict(progress=False, chunk_steps=5)
+    t_end = 0.02
+    sim = jisph.Simulation(scene, jisph.MODEL1)
+    ref = sim.run(t_end, **kw)
+    assert int(ref.state.step) > 5  # the interruption below falls inside the run
+
+    ck = tmp_path / "ck.h5"
+    real_chunk_fn = sim.chunk_fn
+    calls = []
+
+    def chunk_fn(*args):
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real_chunk_fn(*args)
+
+    monkeypatch.setattr(sim, "chunk_fn", chunk_fn)
+    with pytest.raises(KeyboardInterrupt):
+        sim.run(t_end, checkpoint=ck, **kw)
+    monkeypatch.undo()
+    saved = jc.read_checkpoint(ck)
+    assert int(saved["step"]) == 5 and saved["body"] is not None
+    assert not np.array_equal(saved["body"]["velocity"], np.zeros(2))  # the body has moved
+
+    res = jisph.Simulation(scene, jisph.MODEL1).restart(ck, progress=False)
+    for k in ref.state.particles._fields:
+        assert np.array_equal(getattr(ref.state.particles, k), getattr(res.state.particles, k)), k
+    for k in ref.state.body._fields:
+        assert np.array_equal(getattr(ref.state.body, k), getattr(res.state.body, k)), k
+    assert np.array_equal(ref.state.t, res.state.t)
+
+    # a damaged body group is named
+    with h5py.File(ck, "r+") as f:
+        del f["state/body/omega"]
+    with pytest.raises(jc.CheckpointError, match=r"lacks /state/body/omega"):
+        jc.read_checkpoint(ck)

@@ -63,12 +63,12 @@ def test_fluid_outside_tank():
         b.build()
 
 
-def test_no_free_surface_refused():
-    b = SceneBuilder(dx=0.01).add_tank(width=0.1, height=0.1, closed=True)
-    b.add_fluid((0.01, 0.01), (0.09, 0.09)).set_gravity(9.81)
-    scene = b.build()
-    with pytest.raises(ValueError, match="no free surface"):
-        jisph.Simulation(scene, jisph.MODEL1)
+def test_fluid_outside_every_tank_is_refused():
+    b = SceneBuilder(dx=0.01).add_tank(width=0.2, height=0.15)
+    b.add_tank(width=0.2, height=0.15, x0=0.5)
+    b.add_fluid((0.02, 0.02), (0.1, 0.1)).add_fluid((0.3, 0.02), (0.4, 0.1))
+    with pytest.raises(ValueError, match=r"outside the tank x in \(0.0, 0.2\).*x in \(0.5, 0.7\)"):
+        b.build()
 
 
 def test_amplifying_gravity_refused_past_reversal():
@@ -240,6 +240,13 @@ def test_wall_crossing_detection_unit():
     r[1] = (0.5, 0.6)
     assert "lid" in wall_crossing(r, kind, {**tank, "closed": True})
     assert "(0.5, 0.6)" in wall_crossing(r, kind, {**tank, "closed": True})
+    # several tanks: a particle is past a wall when it is inside none of them
+    other = {**tank, "x0": 2.0}
+    r[1] = (2.5, 0.2)
+    assert wall_crossing(r, kind, [tank, other]) is None
+    assert "right wall" in wall_crossing(r, kind, tank)
+    r[1] = (1.5, 0.2)
+    assert "particle 1 at (1.5, 0.2)" in wall_crossing(r, kind, [tank, other])
 
 
 def test_wall_crossing_stops_the_run_with_step_and_time():
@@ -306,3 +313,13 @@ def test_a_time_step_below_the_floor_stops_the_run_and_says_why(tmp_path):
     assert len(run["probes"]["time"]) == 0 and len(run["snapshots"]["time"]) >= 1
     with pytest.raises(ValueError, match="dt_min"):
         sim.run(0.02, progress=False, dt_min=-1.0)
+
+
+def test_compile_time_is_reported_apart_from_the_run():
+    sim = jisph.Simulation(small(), jisph.MODEL1)
+    first = sim.run(0.012, chunk_steps=3, progress=False)
+    again = sim.run(0.012, chunk_steps=3, progress=False)  # the same chunk, compiled already
+    assert first.compile_seconds > 0 and again.compile_seconds == 0.0
+    assert again.wall_seconds > 0 and again.steps == first.steps
+    assert np.array_equal(first.state.particles.r, again.state.particles.r)
+    assert again.steps_per_second == pytest.approx(again.steps / again.wall_seconds)

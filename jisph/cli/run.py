@@ -150,7 +150,8 @@ def run(args) -> int:
         res = sim.run(t_end, **kw)
     png = plot_probes(out / "run.h5", out / "probes.png")
     print(f"{res.steps} steps in {res.wall_seconds:.1f} s ({res.steps_per_second:.1f} steps/s, "
-          f"{scene.n} particles), mean CG iterations {res.info['cg_iters'].mean():.1f}")
+          f"{scene.n} particles), compile {res.compile_seconds:.1f} s, mean CG iterations "
+          f"{res.info['cg_iters'].mean():.1f}")
     units = {"body_y": "m", "body_x": "m", "body_theta": "rad", "body_vy": "m/s",
              "body_fx": "N/m", "body_fy": "N/m", "max_x": "m", "max_y": "m"}
     quantity = {p.name: p.quantity for p in scene.probes}

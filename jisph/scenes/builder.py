@@ -101,7 +101,7 @@ class SceneBuilder:
         self.rho0 = float(rho0)
         self.name = name
         self._blocks: list[_Block] = []
-        self._tank: tuple[float, float, float, float] | None = None
+        self._tanks: list[tuple[float, float, float, float, bool]] = []
         self._gravity: Callable | None = None
         self._nu = 0.0
         self._probes: list[tuple] = []
@@ -165,7 +165,9 @@ class SceneBuilder:
     ):
         """A rectangular tank [m]: wall particles on x = x0, x = x0+width (up to y0+height) and
         y = y0, with ceil(2h/dx) − 1 dummy layers outside; ``closed`` adds a lid at y0+height
-        (a closed box has no free surface unless the fluid leaves room)."""
+        (a closed box has no free surface unless the fluid leaves room; its pressure then keeps
+        its mean, docs/method.md §5.6). Several tanks may be added; each fluid particle must
+        start inside one of them."""
         if not width > 0 or not height > 0:
             raise ValueError(f"tank width = {width} and height = {height} must be > 0 (metres)")
         dx, n_l = self.dx, self.layers
@@ -190,14 +192,12 @@ class SceneBuilder:
         self._blocks.append(_Block(r=wall, kind=Kind.WALL, u=np.zeros_like(wall)))
         dum = pts[~on_wall]
         self._blocks.append(_Block(r=dum, kind=Kind.DUMMY, u=np.zeros_like(dum)))
-        self._tank = (x0, y0, x1, y1, closed)
-        self.config["tank"] = {
-            "x0": x0,
-            "y0": y0,
-            "width": width,
-            "height": height,
-            "closed": closed,
-        }
+        self._tanks.append((x0, y0, x1, y1, closed))
+        tank = {"x0": x0, "y0": y0, "width": width, "height": height, "closed": closed}
+        if "tank" in self.config:  # several tanks: all of them under "tanks"
+            self.config["tanks"] = self.config.get("tanks", [self.config["tank"]]) + [tank]
+        else:
+            self.config["tank"] = tank
         return self
 
     def add_body(self, r, *, outer, spec: BodySpec) -> SceneBuilder:
@@ -316,17 +316,21 @@ class SceneBuilder:
             free = np.concatenate([np.full(len(b.r), b.relax) for b in self._blocks])
             r, report = relax_layout(r, r_lat, free, dx=dx, h_over_dx=self.h_over_dx)
             self.config["relaxation"] = report
-        if self._tank is not None:
-            x0, y0, x1, y1, closed = self._tank
+        if self._tanks:
             rf = r[fluid]
-            out = (rf[:, 0] <= x0) | (rf[:, 0] >= x1) | (rf[:, 1] <= y0)
-            if closed:
-                out |= rf[:, 1] >= y1
+            out = np.ones(len(rf), bool)
+            for x0, y0, x1, y1, closed in self._tanks:
+                outside = (rf[:, 0] <= x0) | (rf[:, 0] >= x1) | (rf[:, 1] <= y0)
+                if closed:
+                    outside |= rf[:, 1] >= y1
+                out &= outside
             if np.any(out):
                 i = int(np.flatnonzero(out)[0])
+                where = "; ".join(f"x in ({x0}, {x1}), y > {y0}"
+                                  for x0, y0, x1, _, _ in self._tanks)
                 raise ValueError(
                     f"fluid particle at {tuple(np.round(rf[i], 6))} is outside the tank "
-                    f"x in ({x0}, {x1}), y > {y0}"
+                    f"{where}"
                 )
             bnd = r[~fluid]
             dmin = min_distance(rf, bnd)
