@@ -38,7 +38,7 @@ def test_bench_rejects_bad_resolution(capsys):
 
 def test_reproduce_table1_writes_its_table_series_and_manifest(tmp_path):
     rc = main(["reproduce", "table1", "--dx", "0.02", "--t-end", "0.01", "--width", "0.2",
-               "--models", "MODEL1", "--cases", "CASE3", "--out", str(tmp_path)])
+               "--models", "MODEL1", "--cases", "CASE3", "--seed", "3", "--out", str(tmp_path)])
     assert rc == 0
     rows = list(csv.DictReader(open(tmp_path / "table1.csv")))
     assert [(r["model"], r["case"]) for r in rows] == [("MODEL1", "CASE3")]
@@ -47,3 +47,9 @@ def test_reproduce_table1_writes_its_table_series_and_manifest(tmp_path):
     assert series.shape[1] == 4 and series[-1, 0] == pytest.approx(0.01)
     manifest = json.loads((tmp_path / "manifest.json").read_text())
     assert manifest["command"].startswith("jisph reproduce table1") and manifest["dx"] == 0.02
+    assert manifest["seed"] == 3
+
+
+def test_reproduce_table1_rejects_a_negative_seed(tmp_path, capsys):
+    assert main(["reproduce", "table1", "--seed", "-1", "--out", str(tmp_path)]) == 2
+    assert "seed = -1 must be an integer >= 0" in capsys.readouterr().err

@@ -323,3 +323,24 @@ def test_compile_time_is_reported_apart_from_the_run():
     assert again.wall_seconds > 0 and again.steps == first.steps
     assert np.array_equal(first.state.particles.r, again.state.particles.r)
     assert again.steps_per_second == pytest.approx(again.steps / again.wall_seconds)
+
+
+def test_a_custom_scene_gets_the_built_in_time_step_cap():
+    """A tank built by hand without a time step is capped like the built-in one, so it runs
+    the same steps (a larger step lets a period-2 pressure oscillation grow)."""
+    ref = hydrostatic.build(model=jisph.MODEL1, dx=0.02, width=0.2, depth=0.1)
+    b = SceneBuilder(dx=0.02, name="hydrostatic").add_tank(width=0.2, height=0.1 + 4 * 0.02)
+    b.add_fluid((0.02, 0.02), (0.18, 0.1 + 1e-9)).set_gravity(9.81).set_viscosity(1e-6)
+    b.pad_domain(top=0.04).probe_particle("bottom", (0.1, 0.0), kind=jisph.Kind.WALL)
+    own = b.build()
+    assert own.physics.dt_max == pytest.approx(ref.physics.dt_max, rel=1e-12)
+    assert own.config["dt_max_derived"] == own.physics.dt_max
+    a = jisph.Simulation(ref, jisph.MODEL1).run(0.01, progress=False, chunk_steps=5)
+    b_ = jisph.Simulation(own, jisph.MODEL1).run(0.01, progress=False, chunk_steps=5)
+    assert np.array_equal(a.time, b_.time)
+    assert np.allclose(a.probes["bottom"], b_.probes["bottom"], rtol=1e-12, atol=1e-9)
+    # a fixed step or an explicit cap is kept; no gravity: no cap
+    assert SceneBuilder(dx=0.02).add_tank(width=0.2, height=0.2).add_fluid(
+        (0.02, 0.02), (0.18, 0.1)).set_gravity(9.81).set_time_step(dt_max=1.0).build(
+    ).physics.dt_max == 1.0
+    assert SceneBuilder(dx=0.02).add_fluid((0, 0), (0.1, 0.1)).build().physics.dt_max == np.inf

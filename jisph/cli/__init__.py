@@ -58,6 +58,8 @@ def _parser() -> argparse.ArgumentParser:
     t1.add_argument("--layout", default="relaxed", choices=["relaxed", "jittered"],
                     help="irregular layout of CASE2/CASE4 (default relaxed, see docs/method.md)")
     t1.add_argument("--width", type=float, default=1.0, help="tank width [m] (default 1.0)")
+    t1.add_argument("--seed", type=int, default=0,
+                    help="seed of the irregular cases' jitter (default 0, >= 0)")
     t1.add_argument("--out", default="out/table1", help="output directory")
     bp = what.add_parser("bench", help="speed against accuracy: models × resolutions × dtypes")
     bp.add_argument("--resolutions", default="10,20,40",
@@ -89,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
             reproduce(Path(args.out), dx=args.dx, t_end=args.t_end, width=args.width,
                       models=args.models.split(","), cases=args.cases.split(","),
                       dtype=args.dtype, overrides=parse_overrides(args.set) or None,
-                      layout=args.layout,
+                      layout=args.layout, seed=args.seed,
                       command="jisph " + " ".join(argv if argv is not None else sys.argv[1:]))
             return 0
         if args.command == "reproduce" and args.what == "bench":

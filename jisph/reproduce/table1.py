@@ -105,11 +105,15 @@ def reproduce(
     progress: bool = False,
     overrides: dict | None = None,
     layout: str = "relaxed",
+    seed: int = 0,
     command: str | None = None,
 ) -> list[dict]:
     """Run every (model, case); write table1.csv, table1.md, p(t) figures and a manifest into
     ``out``. overrides: model fields changed in every preset (recorded in table1.md);
-    layout: the irregular cases' layout; command: what to record as the command."""
+    layout: the irregular cases' layout; seed: their jitter's seed (>= 0); command: what to
+    record as the command."""
+    if not (isinstance(seed, int) and seed >= 0):
+        raise ValueError(f"seed = {seed!r} must be an integer >= 0")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
@@ -117,7 +121,7 @@ def reproduce(
     for case in cases:
         for m in models:
             row = run_case(m, case, dx=dx, t_end=t_end, width=width, dtype=dtype,
-                           progress=progress, overrides=overrides, layout=layout)
+                           progress=progress, overrides=overrides, layout=layout, seed=seed)
             print(
                 f"{m} {case}: wall {row['rmse_wall']:.2f} Pa, probe {row['rmse_probe']:.2f} Pa "
                 f"({row['status']}, {row['wall_s']:.0f} s)",
@@ -134,7 +138,8 @@ def reproduce(
     from jisph.manifest import write_manifest
 
     write_manifest(out, command=command, dx=dx, t_end=t_end, width=width, dtype=dtype,
-                   layout=layout, overrides=overrides or {}, runtime_s=round(total, 1))
+                   layout=layout, seed=seed, overrides=overrides or {},
+                   runtime_s=round(total, 1))
     print(f"table1: {len(rows)} runs in {total:.0f} s (dx = {dx} m, t_end = {t_end} s, {dtype})")
     return rows
 

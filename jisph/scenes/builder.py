@@ -23,6 +23,10 @@ from jisph.state import Kind
 
 G = 9.81  # m/s²
 DEFAULT_H_OVER_DX = Model().h_over_dx
+#: the default cap on the adaptive step is this × dx/sqrt(g·depth): with the hl Laplacian a
+#: larger step lets a period-2 pressure oscillation grow in still water (±5 % at twice it,
+#: none at it, measured at dx = 5 and 10 mm; scenes/hydrostatic.py)
+DT_MAX_FACTOR = 0.05
 
 
 def constant_gravity(g: float = G) -> Callable:
@@ -242,7 +246,9 @@ class SceneBuilder:
         return self
 
     def set_time_step(self, *, dt: float | None = None, dt_max: float | None = None):
-        """Fixed step dt [s], or a cap dt_max [s] on the adaptive step."""
+        """Fixed step dt [s], or a cap dt_max [s] on the adaptive step. Without either, a scene
+        with gravity gets the cap DT_MAX_FACTOR·dx/sqrt(|g(0)|·depth) at build (depth: the
+        fluid's height, its particles' extent plus dx), the one the built-in tanks use."""
         if dt is not None and not dt > 0:
             raise ValueError(f"dt = {dt} must be > 0 (seconds)")
         if dt_max is not None and not dt_max > 0:
@@ -372,6 +378,13 @@ class SceneBuilder:
         names = [p_.name for p_ in probes]
         if len(set(names)) != len(names):
             raise ValueError(f"probe names must be unique, got {names}")
+        dt_max = self._dt_max
+        if self._dt is None and math.isinf(dt_max) and self._gravity is not None:
+            g0 = float(np.linalg.norm(np.asarray(self._gravity(0.0), float)))
+            depth = float(np.ptp(r[fluid, 1])) + dx
+            if g0 > 0:
+                dt_max = DT_MAX_FACTOR * dx / math.sqrt(g0 * depth)
+                self.config["dt_max_derived"] = dt_max
         lo = r.min(axis=0) - np.array(self._domain_pad[0::2])
         hi = r.max(axis=0) + np.array(self._domain_pad[1::2])
         physics = Physics(
@@ -380,7 +393,7 @@ class SceneBuilder:
             nu=self._nu,
             gravity=self._gravity,
             dt=self._dt,
-            dt_max=self._dt_max,
+            dt_max=dt_max,
         )
         return Scene(
             name=self.name,

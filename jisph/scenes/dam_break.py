@@ -17,7 +17,7 @@ from importlib import resources
 import numpy as np
 
 from jisph.model import Model
-from jisph.scenes.builder import G, Scene, SceneBuilder, constant_gravity
+from jisph.scenes.builder import DT_MAX_FACTOR, G, Scene, SceneBuilder, constant_gravity
 
 
 def build(
@@ -45,7 +45,9 @@ def build(
     b.add_fluid((dx, dx), (a + 1e-9 * dx, 2 * a + 1e-9 * dx))
     b.set_gravity(constant_gravity(g))
     b.set_viscosity(nu)
-    b.set_time_step(dt_max=dt_max if dt_max is not None else 0.05 * dx / math.sqrt(2 * g * a))
+    if dt_max is None:
+        dt_max = DT_MAX_FACTOR * dx / math.sqrt(2 * g * a)
+    b.set_time_step(dt_max=dt_max)
     b.pad_domain(top=height - 2 * a + 2 * dx)
     b.probe_extent("front", "max_x", (0.0, 0.0, width, 2 * dx))
     b.probe_extent("height", "max_y", (0.0, 0.0, 2 * dx, height))

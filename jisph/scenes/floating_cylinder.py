@@ -24,7 +24,14 @@ import numpy as np
 
 from jisph.model import Model
 from jisph.rigid import BodySpec
-from jisph.scenes.builder import G, Scene, SceneBuilder, constant_gravity, lattice
+from jisph.scenes.builder import (
+    DT_MAX_FACTOR,
+    G,
+    Scene,
+    SceneBuilder,
+    constant_gravity,
+    lattice,
+)
 
 RADIUS = 0.0762  # m
 Y0 = 0.0254  # m, release height above the equilibrium
@@ -135,7 +142,9 @@ def build(
     b.add_body(r_body, outer=outer, spec=spec)
     b.set_gravity(constant_gravity(g))
     b.set_viscosity(nu)
-    b.set_time_step(dt_max=dt_max if dt_max is not None else 0.05 * dx / math.sqrt(g * depth))
+    if dt_max is None:
+        dt_max = DT_MAX_FACTOR * dx / math.sqrt(g * depth)
+    b.set_time_step(dt_max=dt_max)
     b.pad_domain(top=2 * dx)
     b.probe_body("heave", "body_y", offset=y_eq)
     b.probe_body("heave_velocity", "body_vy")

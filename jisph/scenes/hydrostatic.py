@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 
 from jisph.model import Model
-from jisph.scenes.builder import G, Scene, SceneBuilder, constant_gravity
+from jisph.scenes.builder import DT_MAX_FACTOR, G, Scene, SceneBuilder, constant_gravity
 from jisph.state import Kind
 
 
@@ -44,7 +44,9 @@ def build(
     b.add_fluid((dx, dx), (width - dx, depth + 1e-9 * dx), jitter=jitter, seed=seed)
     b.set_gravity(constant_gravity(g))
     b.set_viscosity(nu)
-    b.set_time_step(dt_max=dt_max if dt_max is not None else 0.05 * dx / math.sqrt(g * depth))
+    if dt_max is None:
+        dt_max = DT_MAX_FACTOR * dx / math.sqrt(g * depth)
+    b.set_time_step(dt_max=dt_max)
     b.pad_domain(top=2 * dx)
     xc = 0.5 * width
     b.probe_particle("bottom", (xc, 0.0), kind=Kind.WALL)
