@@ -24,6 +24,7 @@ GC_DENSITIES = ("rho0", "summation", "oger")
 WALL_CONTACTS = ("continued", "solved")
 WALL_FLUXES = ("body_force", "all")
 WALL_CONTINUATIONS = ("one_sided", "gradient")
+BODY_REACTIONS = ("symmetric", "pairs")
 
 
 #: The model's leaves: the float parameters a step reads from its traced ``model`` argument.
@@ -139,6 +140,7 @@ class Model:
     wall_contact: str = "continued"
     wall_flux: str = "body_force"
     wall_continuation: str = "one_sided"
+    body_reaction: str = "symmetric"
 
     def __post_init__(self):
         _check_choice("gradient", self.gradient, GRADIENTS)
@@ -150,6 +152,7 @@ class Model:
         _check_choice("wall_contact", self.wall_contact, WALL_CONTACTS)
         _check_choice("wall_flux", self.wall_flux, WALL_FLUXES)
         _check_choice("wall_continuation", self.wall_continuation, WALL_CONTINUATIONS)
+        _check_choice("body_reaction", self.body_reaction, BODY_REACTIONS)
         _check_range("alpha_ds", self.alpha_ds, 0.0, 1.0, lo_open=True, hi_open=True)
         if self.kappa is not None:
             _check_range("kappa", self.kappa, 0.0, 2.0, lo_open=True)

@@ -351,14 +351,20 @@ def corrector(p: Particles, u_star: Array, grad_p: Array, dt, solved: Array):
 
 
 def body_stage(body_state, spec: rigid.BodySpec, corr: Correction, pr: Pairs, m: Array,
-               r_star: Array, centre: Array, g: Array, dt, lay: Layout):
+               r_star: Array, centre: Array, g: Array, dt, lay: Layout, *,
+               p_grad: Array | None = None, reaction: str = "pairs"):
     """Newton's law for the body with the fluid's pressure force on it (docs/method.md §9.3):
-    the reaction to the corrector's pair terms, or for a passive body the sum of its own."""
+    the reaction of the fluid–body pair terms (``reaction``: ``"pairs"``, those the corrector
+    used; ``"symmetric"``, the conservative CISPH terms on the corrector's pressure p_grad and
+    densities), or for a passive body the sum of its own."""
     if lay.passive:
         force, torque = rigid.passive_force(corr.grad_p, m, body=lay.body, r=r_star, centre=centre)
     else:
+        coef = corr.coef
+        if reaction == "symmetric":
+            coef = ops.cisph_pair_coefficients(pr, p_grad, m / corr.volume, m)
         force, torque = rigid.reaction_force(
-            corr.coef, corr.gw, m, j=pr.j, body=lay.body, fluid=lay.fluid, r=r_star, centre=centre,
+            coef, corr.gw, m, j=pr.j, body=lay.body, fluid=lay.fluid, r=r_star, centre=centre,
         )
     return rigid.advance(body_state, spec, force, torque, g, dt)
 

@@ -192,7 +192,9 @@ def make_step(
         body_new = state.body
         if lay.has_body:
             body_new = sg.body_stage(state.body, body, corr, pr, pn.m, r_star,
-                                     body_pred.centre, g, dt, lay)
+                                     body_pred.centre, g, dt, lay, p_grad=p_grad,
+                                     reaction=(model.body_reaction if model.gradient == "gc"
+                                               else "pairs"))
             r_new, u_new = sg.place_body(r_new, u_new, body_new, lay)
 
         # 6: DS (docs/method.md §8)

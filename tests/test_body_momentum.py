@@ -73,14 +73,16 @@ def test_fluid_and_body_momentum_are_conserved_over_steps(ds):
         assert float(info.ds_active_fraction) > 0
 
 
-def test_body_force_is_the_reaction_of_the_gc_pair_terms():
-    """GC (not conservative between fluid particles) still gives the body exactly the
-    momentum the corrector removes from the fluid through the body's particles: recomputed
-    here from the step's own pressure with the GC operator."""
+@pytest.mark.parametrize("reaction", ["pairs", "symmetric"])
+def test_body_force_with_gc_is_the_chosen_pair_reaction(reaction):
+    """With GC (not conservative between fluid particles) the body takes, recomputed here from
+    the step's own pressure: with ``body_reaction="pairs"`` exactly the momentum the corrector
+    removes from the fluid through the body's particles, V_j (p_j − p_i)/ρ0 L_i∇W; with
+    ``"symmetric"`` (default) the conservative V_j (p_i + p_j)/ρ0 L_i∇W on the same pairs."""
     from jisph import operators as ops
     from jisph.transforms import gc_renormalisation
 
-    model = get_model("MODEL2")
+    model = get_model("MODEL2", body_reaction=reaction)
     scene = _scene(model)
     sim = Simulation(scene, model)
     step = jax.jit(sim.make_step(None))
@@ -99,7 +101,8 @@ def test_body_force_is_the_reaction_of_the_gc_pair_terms():
     vol = p0.m / 1000.0
     lmat, _ = gc_renormalisation(ops.correction_matrix(pr, vol), model.det_min)
     only_body = jnp.where(ops.gather(jnp.asarray(body), pr.j), 1.0, 0.0)
-    coef = ops.gather(vol, pr.j) * (ops.gather(p, pr.j) - p[:, None]) / 1000.0 * only_body
+    sign = 1.0 if reaction == "symmetric" else -1.0
+    coef = ops.gather(vol, pr.j) * (ops.gather(p, pr.j) + sign * p[:, None]) / 1000.0 * only_body
     from_body = jnp.sum(coef[..., None] * ops.corrected_grad_w(pr, lmat), axis=1)
     expect = np.sum(np.asarray(p0.m)[kind == 0, None] * np.asarray(from_body)[kind == 0], axis=0)
     np.testing.assert_allclose(np.asarray(st1.body.force), expect, rtol=1e-9,

@@ -33,12 +33,15 @@ def _segment(d):
     return A * A * math.acos(d / A) - d * math.sqrt(A * A - d * d)
 
 
-@pytest.fixture(scope="session")
-def held():
-    """The body held fixed (no free dof) at +Δ, 0 and −Δ: mean fluid force over 5–10 ms."""
+@pytest.fixture(scope="session", params=["MODEL1", "MODEL4"])
+def held(request):
+    """The body held fixed (no free dof) at +Δ, 0 and −Δ: mean fluid force over 5–10 ms, with
+    the CISPH gradient and with GC (whose difference-form pair terms alone would give the body
+    −10 N/m at every depth: the default ``body_reaction="symmetric"`` carries the buoyancy)."""
+    model = jisph.get_model(request.param)
     out = {}
     for y0 in (DELTA, 0.0, -DELTA):
-        scene, res = _run(FINE, y0, (False, False, False), 0.01)
+        scene, res = _run(FINE, y0, (False, False, False), 0.01, model=model)
         sel = res.time > 0.005  # the first steps build the pressure from p = 0
         out[y0] = (scene, float(np.mean(res.probes["force_y"][sel])), res)
     return out
@@ -101,7 +104,8 @@ def test_added_mass_filter_is_exact_for_steady_acceleration():
 def test_buoyancy_restoring_force(held):
     """Held at ±Δ, the fluid's force differs from the weight by ≈ ρ0 g 2a Δ.
 
-    Measured at dx = a/8 (2.1k particles): odd part (F(−Δ) − F(+Δ))/2 = 38.1 N/m against
+    Measured at dx = a/8 (2.1k particles), MODEL1 (MODEL4 within 0.7 %): odd part
+    (F(−Δ) − F(+Δ))/2 = 38.1 N/m against
     ρ0 g 2aΔ = 37.5 N/m (+1.5 %; the exact hydrostatic odd part of a circle is 36.8). Tolerance
     6 %: at Δ = a/3 the lattice disc's staircase waterline shifts the displaced area by up to a
     cell per column, i.e. ~dx/(2a) = 6 %. At dx = a/4 the same number is 20 % short (a disc of
