@@ -35,23 +35,41 @@ from jisph.state import Kind  # noqa: E402
 
 COLUMNS = ("scene", "dtype", "model", "n_particles", "steps", "t_reached", "outcome",
            "fluid_start", "fluid_end", "mass_rel_change", "finite", "cg_failures",
-           "pressure_drift_of_rho_g_h", "max_speed", "wall_s")
+           "pressure_drift_of_rho_g_h", "max_speed", "max_fluid_pieces", "max_isolated",
+           "wall_s")
 
 
 class _Enough(Exception):
     """The soak has taken its steps."""
 
 
-class SoakWatch(Observer):
-    """Keeps the last state, the largest speed and the PCG misses; stops the run after
-    ``steps`` steps (at the end of that chunk)."""
+def fluid_pieces(r: np.ndarray, reach: float) -> int:
+    """How many separate pieces the fluid at r is in: connected sets of particles closer than
+    ``reach`` [m] (the kernel support) to one another."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
 
-    def __init__(self, steps: int) -> None:
+    pairs = cKDTree(r).query_pairs(reach, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(r),) * 2)
+    return int(connected_components(graph, directed=False)[0])
+
+
+class SoakWatch(Observer):
+    """Keeps the last state, the largest speed, the PCG misses, the most fluid volumes with no
+    free surface (any step) and the most separate pieces of fluid (at chunk ends, particles
+    within ``reach`` [m] joined); stops the run after ``steps`` steps (at the end of that
+    chunk)."""
+
+    def __init__(self, steps: int, fluid: np.ndarray | None = None, reach: float = 0.0) -> None:
         self.budget = int(steps)
         self.cg_failures = 0
         self.speed = 0.0
         self.state = None
         self.taken = 0
+        self.fluid, self.reach = fluid, reach
+        self.pieces = 0
+        self.isolated = 0
 
     def chunk(self, state, nbrs, info, counters):
         self.state = state
@@ -59,6 +77,10 @@ class SoakWatch(Observer):
         self.cg_failures = counters.cg_failures
         if len(info["max_speed"]):
             self.speed = max(self.speed, float(np.max(info["max_speed"])))
+            self.isolated = max(self.isolated, int(np.max(info["n_isolated"])))
+        if self.fluid is not None:
+            r = np.asarray(state.particles.r)[self.fluid]
+            self.pieces = max(self.pieces, fluid_pieces(r, self.reach))
         if counters.steps >= self.budget:
             raise _Enough
 
@@ -85,13 +107,15 @@ def soak(scene_name: str, *, steps: int, dtype: str, model_name: str, coarse: bo
         scene = hydrostatic.build(model=model, **kw)
         depth, probe = kw["depth"], "bottom"
     else:
-        scene = dam_break.build(model=model, dx=0.146 / 10 if coarse else None)
+        # the spray rises high above the walls after the run-up: give the search box 3a of room
+        scene = dam_break.build(model=model, dx=0.146 / 10 if coarse else None,
+                                headroom=3 * 0.146)
         depth, probe = None, None
     sim = jisph.Simulation(scene, model, dtype=dtype)
     names = [p.name for p in scene.probes]
-    watch = SoakWatch(steps)
-    series = _Series(names.index(probe) if probe in names else None)
     fluid = scene.kind == Kind.FLUID
+    watch = SoakWatch(steps, fluid, 2.0 * model.h_over_dx * scene.physics.dx)
+    series = _Series(names.index(probe) if probe in names else None)
     m0 = float(np.sum(np.asarray(sim.particles.m)[fluid], dtype=np.float64))
     t0 = time.perf_counter()
     outcome = "ok"
@@ -121,7 +145,8 @@ def soak(scene_name: str, *, steps: int, dtype: str, model_name: str, coarse: bo
         "fluid_end": int(np.sum(np.all(np.isfinite(r_end[fluid]), axis=1))),
         "mass_rel_change": (m_end - m0) / m0, "finite": finite,
         "cg_failures": watch.cg_failures, "pressure_drift_of_rho_g_h": drift,
-        "max_speed": watch.speed, "wall_s": round(wall, 1), "_series": vals,
+        "max_speed": watch.speed, "max_fluid_pieces": watch.pieces,
+        "max_isolated": watch.isolated, "wall_s": round(wall, 1), "_series": vals,
     }
 
 
@@ -153,7 +178,8 @@ def main() -> None:
                   f"{row['fluid_start']} -> {row['fluid_end']}, mass change "
                   f"{row['mass_rel_change']:.1e}, CG failures {row['cg_failures']}, pressure "
                   f"drift {row['pressure_drift_of_rho_g_h']:.2e} ρgH, max speed "
-                  f"{row['max_speed']:.3g} m/s ({row['wall_s']:.0f} s)", flush=True)
+                  f"{row['max_speed']:.3g} m/s, up to {row['max_fluid_pieces']} fluid pieces and "
+                  f"{row['max_isolated']} with no surface ({row['wall_s']:.0f} s)", flush=True)
     with open(out / "soak.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
         w.writeheader()

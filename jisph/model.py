@@ -99,6 +99,11 @@ class Model:
         ``"gradient"`` the first alone, which leaves a film one particle thick on a floor (every
         particle at p = 0) unsupported: in the dam break at a/40 MODEL1 loses the surge front's
         tip through the floor at t = 0.225 s (docs/method.md §6.2).
+    body_reaction: which fluid–body pair terms a rigid body takes with the GC gradient
+        (docs/method.md §9.3): ``"symmetric"`` (default) the conservative V_j (p_i + p_j)/ρ0
+        L_i∇W, which carry the buoyancy; ``"pairs"`` the exact reaction of GC's
+        V_j (p_j − p_i)/ρ0 L_i∇W, which conserves fluid + body momentum but gives a body in still
+        water almost no buoyancy. The CISPH gradient's pair terms are both at once.
     courant: C_u in Δt = C_u dx / max|u| (docs/method.md §4), in (0, 1].
     clamp_negative: clamp negative pressure to 0 after the solve (off by default).
     shifting: Fickian particle-shifting coefficient A (Lind et al. 2012) applied after the

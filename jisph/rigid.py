@@ -19,9 +19,10 @@ kernel support. After the PPE, the pressure force of the fluid on the body,
 
     F = −Σ_{b ∈ body} Σ_{j ∈ fluid} m_b m_j (p_b/ρ0² + p_j/ρ_j²) ∇_b W_bj ,
 
-(in practice the reaction to the fluid's corrector pair forces, whichever gradient the model
-uses, see :func:`reaction_force`, so action equals reaction pair by pair; DS adds the reaction
-of its pushes, :func:`apply_impulse`) and its
+(in practice the reaction to the fluid–body pair terms, see :func:`reaction_force`: with the
+CISPH gradient those the corrector used, so action equals reaction pair by pair; with GC the
+conservative ones by default, ``Model.body_reaction``; DS adds the reaction of its pushes,
+:func:`apply_impulse`) and its
 torque about the centre drive Newton's law for the constrained degrees of freedom (x, y,
 rotation), selected by a mask. Viscous forces are left out (ν = 1e-6 m²/s: Re ≫ 1).
 

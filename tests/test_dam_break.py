@@ -26,7 +26,17 @@ def test_scene_geometry_and_probes():
     assert db.time_scale(A) == pytest.approx(math.sqrt(A / (2 * 9.81)))
 
 
+def test_headroom_sets_the_search_box_above_the_walls():
+    dx = A / 16
+    walls_top = db.build(model=jisph.MODEL1, dx=dx).r[:, 1].max()  # the walls' top row
+    assert db.build(model=jisph.MODEL1, dx=dx).upper[1] == pytest.approx(walls_top + A + 2 * dx)
+    tall = db.build(model=jisph.MODEL1, dx=dx, headroom=3 * A)
+    assert tall.upper[1] == pytest.approx(walls_top + 3 * A) and tall.config["headroom"] == 3 * A
+
+
 def test_bad_input_names_the_parameter():
+    with pytest.raises(ValueError, match="headroom = "):
+        db.build(model=jisph.MODEL1, headroom=-0.01)
     with pytest.raises(ValueError, match="a = "):
         db.build(model=jisph.MODEL1, a=-0.1)
     with pytest.raises(ValueError, match="too coarse"):

@@ -1,6 +1,7 @@
 """CI-sized soak (experiments/soak.py): 2 000 steps of a coarse still tank in float32 and float64
-and the coarse dam break up to its run-up, with nothing lost, nothing non-finite, no wall
-crossing and no PCG miss."""
+and the coarse dam break past its run-up, with nothing lost, nothing non-finite, no wall
+crossing and no PCG miss, and the droplets that detach never taken for a volume without a free
+surface."""
 
 import importlib.util
 from pathlib import Path
@@ -25,8 +26,14 @@ def test_still_tank_soak(dtype):
     assert abs(row["pressure_drift_of_rho_g_h"]) < 0.15
 
 
-def test_dam_break_soak_to_the_run_up():
-    row = soak.soak("dam-break", steps=400, dtype="float64", model_name="MODEL4", coarse=True,
-                    chunk_steps=200)
-    assert row["outcome"] == "ok" and row["steps"] >= 400
+def test_dam_break_soak_past_the_run_up_with_detached_droplets():
+    """1 000 steps (t ≈ 0.42 s, T ≈ 4.9) of the coarse dam break: the surge climbs the right wall
+    and droplets detach from it (measured: from t ≈ 0.35 s, up to 5 pieces). Each carries its
+    own free surface, so the PPE sees no volume without one (docs/method.md §5.6) and solves
+    every step."""
+    row = soak.soak("dam-break", steps=1000, dtype="float64", model_name="MODEL4", coarse=True,
+                    chunk_steps=100)
+    assert row["outcome"] == "ok" and row["steps"] >= 1000
     assert row["finite"] and row["fluid_end"] == row["fluid_start"] and row["cg_failures"] == 0
+    assert row["max_fluid_pieces"] >= 2  # a droplet did detach
+    assert row["max_isolated"] == 0

@@ -28,15 +28,22 @@ def build(
     g: float = G,
     nu: float = 1e-6,
     dt_max: float | None = None,
+    headroom: float | None = None,
 ) -> Scene:
     """The dam break with column width ``a`` [m] (height 2a, tank 4a × 3a); dx defaults to
     a/40 (3 200 fluid particles). dt_max caps the adaptive step, default
-    0.05·dx/sqrt(2 g a) (the hydrostatic tank's cap for the column's depth 2a)."""
+    0.05·dx/sqrt(2 g a) (the hydrostatic tank's cap for the column's depth 2a). headroom [m]:
+    how far above the tank's walls (3a) the neighbour search reaches, default a + 2 dx; past
+    T ≈ 3 the surge climbs the right wall and its spray can rise further, which stops a run as
+    a particle leaving the search box (at a/10, MODEL4, t = 0.50 s), so long runs want more."""
     if not a > 0:
         raise ValueError(f"a = {a} must be > 0 (metres)")
     dx = a / 40 if dx is None else dx
     if not dx > 0:
         raise ValueError(f"dx = {dx} must be > 0 (metres)")
+    headroom = a + 2 * dx if headroom is None else headroom
+    if not 0 <= headroom <= 10 * a:
+        raise ValueError(f"headroom = {headroom} must be in [0, 10 a = {10 * a}] (metres)")
     if a < 8 * dx:
         raise ValueError(f"dx = {dx} is too coarse: the column width a = {a} needs >= 8 dx")
     width, height = 4 * a, 3 * a
@@ -48,10 +55,10 @@ def build(
     if dt_max is None:
         dt_max = DT_MAX_FACTOR * dx / math.sqrt(2 * g * a)
     b.set_time_step(dt_max=dt_max)
-    b.pad_domain(top=height - 2 * a + 2 * dx)
+    b.pad_domain(top=headroom)  # above the walls' top row
     b.probe_extent("front", "max_x", (0.0, 0.0, width, 2 * dx))
     b.probe_extent("height", "max_y", (0.0, 0.0, 2 * dx, height))
-    b.config.update({"a": a, "width": width, "height": height, "g": g})
+    b.config.update({"a": a, "width": width, "height": height, "g": g, "headroom": headroom})
     return b.build()
 
 
