@@ -31,6 +31,8 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--lod", type=float, default=4.0, help="a/dx (default 4)")
     p.add_argument("--models", default="MODEL1,MODEL3,MODEL4")
+    p.add_argument("--body-reaction", default=None, choices=["symmetric", "pairs"],
+                   help="Model.body_reaction for every model (default: the presets')")
     p.add_argument("--out", default="experiments/out/body_buoyancy")
     args = p.parse_args()
     out = Path(args.out)
@@ -39,6 +41,8 @@ def main() -> None:
     rows = []
     for name in args.models.split(","):
         model = jisph.get_model(name)
+        if args.body_reaction is not None:
+            model = model.replace(body_reaction=args.body_reaction)
         scene = fc.build(model=model, dx=a / args.lod)
         sim = jisph.Simulation(scene, model)
         c0 = np.asarray(sim.initial_state().body.centre)

@@ -3,12 +3,9 @@
 Scene: hydrostatic tank 0.4 m × 0.1 m at dx = 5 mm (~1 700 particles), MODEL1, float32, 0.05 s
 (200 steps), best of 3 timed runs after a compile run. Variants:
 - neighbour reuse with a skin (default 0.5h) against skin → 0 (the list is rebuilt every step);
-- warm-started PCG (x0 = p^n) against a cold start (x0 = 0);
-- Jacobi preconditioner against none;
+- warm-started PCG (x0 = p^n) against a cold start (x0 = 0, Physics.cg_warm_start=False);
+- Jacobi preconditioner against none (Physics.cg_preconditioner="none");
 - per-scene specialisation: the same tank without viscosity (ν = 0 builds no viscous term);
-- per-step precomputed pair coefficients: the PPE's Laplacian weights a_ij are built once per
-  step, against a matrix-free operator that rebuilds them from the pair distances inside every
-  CG iteration (what a naive matrix-free matvec does);
 - the pairs inside the support packed into fewer slots each step (operators.compact_neighbours,
   on by default from step.PACK_MIN_PARTICLES particles) against every pair sum running over all
   of the skinned list's slots (the profile,
@@ -23,16 +20,14 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import time
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 import jisph
-from jisph import kernel, ppe
-from jisph import operators as ops
 from jisph.scenes import hydrostatic
 
 
@@ -73,52 +68,15 @@ def main() -> None:
            jisph.Simulation(scene(), m, dtype="float32"))
     record("skin 1e-6 h (rebuild every step)",
            jisph.Simulation(scene(), m, dtype="float32", skin=1e-6 * 0.0065))
-    solve, pcg = ppe.solve, ppe.pcg
-    try:
-        def cold_solve(sys_, source, offset, x0, **kw):
-            return solve(sys_, source, offset, jnp.zeros_like(x0), **kw)
 
-        ppe.solve = cold_solve
-        record("cold-started PCG (x0 = 0)", jisph.Simulation(scene(), m, dtype="float32"))
-    finally:
-        ppe.solve = solve
-    try:
-        def plain_cg(matvec, b, x0, diag, **kw):
-            return pcg(matvec, b, x0, jnp.ones_like(diag), **kw)
+    def solver(**changes):
+        sc = scene()
+        return dataclasses.replace(sc, physics=dataclasses.replace(sc.physics, **changes))
 
-        ppe.pcg = plain_cg
-        record("CG without preconditioner", jisph.Simulation(scene(), m, dtype="float32"))
-    finally:
-        ppe.pcg = pcg
-    lap_w, make_op = ops.laplacian_weights, ppe.make_operator
-    try:
-        held = {}
-
-        def keep_inputs(pr, variant, **kw):
-            held["args"] = (pr, variant, kw)  # trace-time: the pairs of this step
-            return lap_w(pr, variant, **kw)
-
-        def recomputing_operator(sys_):
-            _, diag = make_op(sys_)
-            pr, variant, kw = held["args"]
-
-            def matvec(x):
-                # the weights from the distances again, as a matrix-free matvec without a cache
-                r = pr.r + 0.0 * x[0]  # depend on the iterate so XLA cannot hoist the rebuild
-                pr_x = pr._replace(r=r, f=kernel.f(r, kw["h"]) * pr.valid,
-                                   d2w=kernel.d2w(r, kw["h"]) * pr.valid)
-                a_x = lap_w(pr_x, variant, **kw)
-                a_x = jnp.where(sys_.a == 0, 0.0, a_x)  # the same masks as the cached weights
-                return make_op(sys_._replace(a=a_x))[0](x)
-
-            return matvec, diag
-
-        ops.laplacian_weights = keep_inputs
-        ppe.make_operator = recomputing_operator
-        record("pair weights rebuilt every CG iteration",
-               jisph.Simulation(scene(), m, dtype="float32"))
-    finally:
-        ops.laplacian_weights, ppe.make_operator = lap_w, make_op
+    record("cold-started PCG (x0 = 0)",
+           jisph.Simulation(solver(cg_warm_start=False), m, dtype="float32"))
+    record("CG without preconditioner",
+           jisph.Simulation(solver(cg_preconditioner="none"), m, dtype="float32"))
     from jisph.step import PACK_MIN_PARTICLES
 
     packs = scene().n >= PACK_MIN_PARTICLES  # what the default does at this N

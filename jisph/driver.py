@@ -385,6 +385,8 @@ class Simulation:
                 "dt_max": ph.dt_max,
                 "cg_tol": ph.cg_tol,
                 "cg_maxiter": ph.cg_maxiter,
+                "cg_preconditioner": ph.cg_preconditioner,
+                "cg_warm_start": ph.cg_warm_start,
                 "gravity": s.config.get("gravity"),
             },
             "h": self.h,

@@ -12,6 +12,9 @@ from typing import NamedTuple
 
 from jax import Array
 
+#: the PCG preconditioners (Physics.cg_preconditioner)
+PRECONDITIONERS = ("jacobi", "none")
+
 
 @dataclass(frozen=True, kw_only=True)
 class Physics:
@@ -21,7 +24,9 @@ class Physics:
     [m²/s] (0 switches viscosity off); gravity: t [s] → body-force vector (2,) [m/s²], or
     None for none; dt: fixed step [s] or None for the adaptive one; dt_max: cap on the
     adaptive step [s]; cg_tol: PCG relative residual (None: 1e-8 in float64, 1e-6 in float32);
-    cg_maxiter: PCG iteration cap.
+    cg_maxiter: PCG iteration cap; cg_preconditioner: ``"jacobi"`` (default) or ``"none"``
+    (plain CG, for comparison); cg_warm_start: start PCG from the previous step's pressure
+    (default) or from 0 (docs/method.md §5.5).
     """
 
     dx: float
@@ -32,6 +37,8 @@ class Physics:
     dt_max: float = math.inf
     cg_tol: float | None = None
     cg_maxiter: int = 5000
+    cg_preconditioner: str = "jacobi"
+    cg_warm_start: bool = True
 
     def __post_init__(self):
         if not self.dx > 0:
@@ -46,6 +53,9 @@ class Physics:
             raise ValueError(f"dt_max = {self.dt_max} must be > 0 (seconds)")
         if self.cg_maxiter < 1:
             raise ValueError(f"cg_maxiter = {self.cg_maxiter} must be >= 1")
+        if self.cg_preconditioner not in PRECONDITIONERS:
+            raise ValueError(f"cg_preconditioner = {self.cg_preconditioner!r} is not one of "
+                             f"{', '.join(PRECONDITIONERS)}")
 
 
 class Probe(NamedTuple):

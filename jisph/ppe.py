@@ -226,24 +226,29 @@ def pcg(matvec, b: Array, x0: Array, diag: Array, *, tol: float, maxiter: int):
 
 
 def solve(sys: System, source: Array, offset: Array, x0: Array, *, tol: float, maxiter: int,
-          mean_of: Array | None = None):
-    """Pressure for the PPE Σ_j a_ij (p_j − p_i) = S_i, warm-started from x0.
+          mean_of: Array | None = None, preconditioner: str = "jacobi",
+          warm_start: bool = True):
+    """Pressure for the PPE Σ_j a_ij (p_j − p_i) = S_i, warm-started from x0 (or from 0 with
+    ``warm_start=False``); ``preconditioner``: ``"jacobi"`` or ``"none"``.
 
     offset: the dummies' c_d (zero elsewhere). Differentiated implicitly: the derivative of
     the solve is a second PCG solve with the (symmetric) operator. A set of unknowns that no
     Dirichlet row reaches keeps the mean pressure it had in x0 (docs/method.md §5.6), over its
     members that are ``mean_of`` (N,) bool (e.g. the fluid; None: all of them).
     """
+    if preconditioner not in ("jacobi", "none"):
+        raise ValueError(f"preconditioner = {preconditioner!r} is not one of jacobi, none")
     comp = isolated_components(sys)
     matvec, diag = make_operator(sys, comp)
     rhs = reduce_rhs(sys, source, offset)
     rhs = rhs - _component_mean(comp, rhs)  # the consistent part of an isolated set's source
     x0 = lax.stop_gradient(jnp.where(sys.unknown, x0, 0.0))
     previous_mean = _component_mean(comp, x0, mean_of)
-    diag_c = lax.stop_gradient(diag)
+    x_start = x0 if warm_start else jnp.zeros_like(x0)
+    diag_c = lax.stop_gradient(diag if preconditioner == "jacobi" else jnp.ones_like(diag))
 
     def fwd_solve(mv, b):
-        return pcg(mv, b, x0, diag_c, tol=tol, maxiter=maxiter)
+        return pcg(mv, b, x_start, diag_c, tol=tol, maxiter=maxiter)
 
     def adj_solve(mv, b):
         return pcg(mv, b, jnp.zeros_like(b), diag_c, tol=tol, maxiter=maxiter)

@@ -141,7 +141,8 @@ def make_step(
                                       mode=model.wall_continuation)
             offset = jnp.where(wc.dry, sg.continue_pressure(wc, pr, pn.p, r_star, lay), offset)
         p_new, info = ppe.solve(system, source, offset, pn.p, tol=tol, maxiter=physics.cg_maxiter,
-                                mean_of=lay.fluid)
+                                mean_of=lay.fluid, preconditioner=physics.cg_preconditioner,
+                                warm_start=physics.cg_warm_start)
         if model.clamp_negative:
             p_new = jnp.maximum(p_new, 0.0)
         return p_new, info, wc, near

@@ -143,6 +143,27 @@ def test_solver_reports_iterations_and_failure():
     assert float(info3.residual) > 1e-10
 
 
+def test_cold_start_and_plain_cg_are_options_with_the_same_answer():
+    r, system, source, offset, unknown, pe = manufactured(10, lattice_kappa())
+    p, info = ppe.solve(system, source, offset, jnp.zeros(len(r)), tol=1e-10, maxiter=5000)
+    # from the solution, a cold start still does the whole solve
+    p_cold, cold = ppe.solve(system, source, offset, p, tol=1e-10, maxiter=5000,
+                             warm_start=False)
+    assert int(cold.iterations) == int(info.iterations)
+    p_plain, plain = ppe.solve(system, source, offset, jnp.zeros(len(r)), tol=1e-10,
+                               maxiter=5000, preconditioner="none")
+    assert bool(plain.converged)
+    scale = float(jnp.max(jnp.abs(p)))
+    np.testing.assert_allclose(np.asarray(p_cold), np.asarray(p), atol=1e-8 * scale)
+    np.testing.assert_allclose(np.asarray(p_plain), np.asarray(p), atol=1e-8 * scale)
+    with pytest.raises(ValueError, match="preconditioner = 'ilu'"):
+        ppe.solve(system, source, offset, p, tol=1e-10, maxiter=5, preconditioner="ilu")
+    from jisph.physics import Physics
+
+    with pytest.raises(ValueError, match="cg_preconditioner = 'ilu'"):
+        Physics(dx=0.01, cg_preconditioner="ilu")
+
+
 def test_operator_is_symmetric_positive_definite():
     r, system, *_ = manufactured(8, lattice_kappa())
     matvec, diag = ppe.make_operator(system)

@@ -18,7 +18,12 @@ import numpy as np
 from jisph.model import Model
 from jisph.physics import Physics, Probe
 from jisph.rigid import BodySpec
-from jisph.scenes.geometry import lattice, min_distance, nearest
+from jisph.scenes.geometry import (
+    check_fluid_in_tanks,
+    lattice,
+    nearest,
+    tank_particles,
+)
 from jisph.state import Kind
 
 G = 9.81  # m/s²
@@ -174,27 +179,9 @@ class SceneBuilder:
         start inside one of them."""
         if not width > 0 or not height > 0:
             raise ValueError(f"tank width = {width} and height = {height} must be > 0 (metres)")
-        dx, n_l = self.dx, self.layers
+        wall, dum = tank_particles(x0, y0, width, height, self.dx, self.layers, closed=closed)
         x1, y1 = x0 + width, y0 + height
-        top = y1 + (n_l - 1) * dx if closed else y1
-        pts = lattice((x0 - (n_l - 1) * dx, y0 - (n_l - 1) * dx), (x1 + (n_l - 1) * dx, top), dx)
-        eps = 1e-6 * dx
-        inside = (pts[:, 0] > x0 + eps) & (pts[:, 0] < x1 - eps) & (pts[:, 1] > y0 + eps)
-        if closed:
-            inside &= pts[:, 1] < y1 - eps
-        pts = pts[~inside]
-        on_wall = ((np.abs(pts[:, 0] - x0) < eps) | (np.abs(pts[:, 0] - x1) < eps)) & (
-            pts[:, 1] > y0 - eps
-        )
-        on_wall |= (np.abs(pts[:, 1] - y0) < eps) & (pts[:, 0] > x0 - eps) & (pts[:, 0] < x1 + eps)
-        if closed:
-            on_wall |= (
-                (np.abs(pts[:, 1] - y1) < eps) & (pts[:, 0] > x0 - eps) & (pts[:, 0] < x1 + eps)
-            )
-            on_wall &= pts[:, 1] < y1 + eps
-        wall = pts[on_wall]
         self._blocks.append(_Block(r=wall, kind=Kind.WALL, u=np.zeros_like(wall)))
-        dum = pts[~on_wall]
         self._blocks.append(_Block(r=dum, kind=Kind.DUMMY, u=np.zeros_like(dum)))
         self._tanks.append((x0, y0, x1, y1, closed))
         tank = {"x0": x0, "y0": y0, "width": width, "height": height, "closed": closed}
@@ -323,28 +310,7 @@ class SceneBuilder:
             r, report = relax_layout(r, r_lat, free, dx=dx, h_over_dx=self.h_over_dx)
             self.config["relaxation"] = report
         if self._tanks:
-            rf = r[fluid]
-            out = np.ones(len(rf), bool)
-            for x0, y0, x1, y1, closed in self._tanks:
-                outside = (rf[:, 0] <= x0) | (rf[:, 0] >= x1) | (rf[:, 1] <= y0)
-                if closed:
-                    outside |= rf[:, 1] >= y1
-                out &= outside
-            if np.any(out):
-                i = int(np.flatnonzero(out)[0])
-                where = "; ".join(f"x in ({x0}, {x1}), y > {y0}"
-                                  for x0, y0, x1, _, _ in self._tanks)
-                raise ValueError(
-                    f"fluid particle at {tuple(np.round(rf[i], 6))} is outside the tank "
-                    f"{where}"
-                )
-            bnd = r[~fluid]
-            dmin = min_distance(rf, bnd)
-            if dmin < 0.5 * dx:
-                raise ValueError(
-                    f"fluid comes within {dmin:.3g} m of the tank walls (minimum 0.5 dx = "
-                    f"{0.5 * dx:.3g} m): keep fluid at least one dx inside the walls"
-                )
+            check_fluid_in_tanks(r[fluid], r[~fluid], self._tanks, dx)
         wall_of = np.arange(len(r))
         dummies = np.flatnonzero(kind == Kind.DUMMY)
         walls = np.flatnonzero(kind == Kind.WALL)
