@@ -208,6 +208,21 @@ def test_first_trough_time(released):
     assert res.cg_failures == 0
 
 
+def test_first_trough_with_gc():
+    """MODEL4 (GC + DS) released Δ above equilibrium: the body takes the conservative pair
+    terms (``body_reaction="symmetric"``), so it feels its buoyancy and swings back. Measured at
+    dx = a/4 in this 0.6 m tank: trough −4.7 mm at 0.309 s. With the exact reaction of GC's
+    difference-form terms (``"pairs"``) it fell almost freely and the run stopped at 0.41 s with
+    a fluid particle thrown out of the search box."""
+    _, res = _run(COARSE, DELTA, (False, True, False), 0.42, model=jisph.MODEL4)
+    y, t = res.probes["heave"], res.time
+    k = int(np.argmin(y))
+    assert 0.05 < t[k] < t[-1] - 0.02
+    assert t[k] == pytest.approx(0.328, rel=0.10)
+    assert -DELTA < y[k] < -0.1 * DELTA
+    assert y[-1] > 0.0 and res.cg_failures == 0  # on its way back up
+
+
 def test_coupling_is_stable_with_and_without_the_added_mass_filter(released):
     """Partitioned coupling of a body as light as its added mass (ρ_b πa² ≈ ρ0πa²/2). When the
     body took a force integrated apart from the fluid's own, the filter was what kept it stable
