@@ -7,7 +7,8 @@ by ~2aΔ/W ≈ 6 mm within ~0.3 s (long waves at sqrt(g D)), and the first troug
 −6.9 mm instead of −11.2 mm (1.5 m, same dx, MODEL1).
 Writes <out>/floating_cylinder.csv (model, period_err_rel, extremum1..3_err_rel),
 <out>/floating_cylinder.png (y(t) against the reference) and <out>/heave_<MODEL>.npz; prints
-the runtime.
+the runtime. A run that stops keeps its curve up to the stop and is scored on the extrema it
+reached.
     python experiments/floating_cylinder.py --quick --out experiments/out/floating
 --equilibrium: instead, the body released at rest at the equilibrium (y0 = 0) to t_end
 (default 2 s): max |y| overall and per 0.25 s window, and the max fluid speed per window (the
@@ -27,10 +28,30 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import jisph  # noqa: E402
+from jisph.observers import Observer  # noqa: E402
 from jisph.scenes import floating_cylinder as fc  # noqa: E402
 
 COLUMNS = ("model", "period_err_rel", "extremum1_err_rel", "extremum2_err_rel",
            "extremum3_err_rel")
+
+
+class _Heave(Observer):
+    """The heave probe and the max fluid speed over the accepted steps, kept when a run stops
+    (the driver hands a chunk's good steps to observers before it raises)."""
+
+    def __init__(self, index: int) -> None:
+        self.index, self.t, self.y, self.sp = index, [], [], []
+
+    def steps(self, t, probes, info):
+        if len(t):
+            self.t.append(np.asarray(t))
+            self.y.append(np.asarray(probes)[:, self.index])
+            self.sp.append(np.asarray(info["max_speed"]))
+
+    def series(self):
+        if not self.t:
+            return np.zeros(0), np.zeros(0), np.zeros(0)
+        return np.concatenate(self.t), np.concatenate(self.y), np.concatenate(self.sp)
 
 
 def main() -> None:
@@ -67,17 +88,20 @@ def main() -> None:
                          y0=0.0 if a.equilibrium else fc.Y0, coupling=a.coupling)
         sim = jisph.Simulation(scene, model, dtype=a.dtype)
         t0 = time.perf_counter()
+        heave = _Heave([p_.name for p_ in scene.probes].index("heave"))
+        stopped = None
         try:
-            res = sim.run(t_end, progress=False, chunk_steps=200)
+            sim.run(t_end, progress=False, chunk_steps=200, observers=[heave])
         except (jisph.SimulationError, RuntimeError) as exc:  # a blow-up is a result too
+            stopped = str(exc)
             print(f"{name}: stopped: {exc}")
+        wall = time.perf_counter() - t0
+        t, y, sp = heave.series()
+        if not len(t):
             rows.append({"model": name, **{c: float("nan") for c in COLUMNS[1:]}})
             continue
-        wall = time.perf_counter() - t0
-        t, y = res.time, res.probes["heave"]
         curves[name] = (t, y)
         if a.equilibrium:
-            sp = res.info["max_speed"]
             win = [(s_, (t > s_) & (t <= s_ + 0.25)) for s_ in np.arange(0.0, t_end, 0.25)]
             print(f"{name}: equilibrium drift max |y| = {np.abs(y).max() * 1e3:.2f} mm over "
                   f"{t_end} s ({wall:.0f} s wall); per 0.25 s window max |y| [mm]: "
@@ -85,15 +109,15 @@ def main() -> None:
                   + "; max fluid speed [m/s]: "
                   + " ".join(f"{sp[m].max():.3f}" for _, m in win if m.any()))
             continue
-        np.savez(out / f"heave_{name}.npz", t=t, y=y, max_speed=res.info["max_speed"])
-        err = fc.heave_errors(t, y)
+        np.savez(out / f"heave_{name}.npz", t=t, y=y, max_speed=sp)
+        err = fc.heave_errors(t, y)  # only the extrema inside the window reached
         rows.append({"model": name, **err})
         ext = fc.extrema(t, y)
-        print(f"{name}: {scene.summary()}; {res.steps} steps in {wall:.0f} s "
-              f"({res.steps_per_second:.1f} steps/s); extrema "
+        print(f"{name}: {scene.summary()}; {len(t)} steps to t = {t[-1]:.3f} s in {wall:.0f} s"
+              + (" (stopped)" if stopped else "") + "; extrema "
               + ", ".join(f"{y_ * 1e3:+.1f} mm @ {t_:.3f} s" for t_, y_ in ext)
               + "; " + ", ".join(f"{k} {v:+.3f}" for k, v in err.items())
-              + f"; max fluid speed {res.info['max_speed'].max():.3f} m/s")
+              + f"; max fluid speed {sp.max():.3f} m/s", flush=True)
     if a.equilibrium:
         _plot(curves, out / "floating_cylinder_equilibrium.png", f"y0 = 0, dx = {dx * 1e3:.2f} mm")
         print(f"runtime {time.perf_counter() - t_all:.0f} s")

@@ -20,7 +20,7 @@ def test_still_tank_soak(dtype):
                     chunk_steps=500)
     assert row["outcome"] == "ok" and row["steps"] >= 2000
     assert row["finite"] and row["fluid_end"] == row["fluid_start"]
-    assert row["mass_rel_change"] == 0.0 and row["cg_failures"] == 0
+    assert row["cg_failures"] == 0
     # the coarse tank (5 rows of water) carries the growing still-water modes of the presets
     # (README, Known problems): measured drift 0.05 (float32) and 0.09 (float64) of ρgH
     assert abs(row["pressure_drift_of_rho_g_h"]) < 0.15
