@@ -5,7 +5,7 @@ Writes ``<out>/body_buoyancy.csv`` (model, t [s], body_dy [mm], body_vy [m/s], f
 max fluid speed [m/s] and where) and prints it. Default: dx = a/4 in the scene's 1.5 m × 0.4 m
 tank, MODEL1, MODEL3 and MODEL4, about 3 min on a 2-core CPU.
 
-    python experiments/body_buoyancy.py --out docs/results/floating_cylinder/buoyancy_a4
+    python experiments/body_buoyancy.py --out docs/results/floating_cylinder/buoyancy_a4/symmetric
 """
 
 from __future__ import annotations
