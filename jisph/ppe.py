@@ -25,6 +25,7 @@ import jax.numpy as jnp
 from jax import Array, lax
 
 from jisph.operators import gather
+from jisph.physics import PRECONDITIONERS
 from jisph.state import Kind
 
 
@@ -236,8 +237,9 @@ def solve(sys: System, source: Array, offset: Array, x0: Array, *, tol: float, m
     Dirichlet row reaches keeps the mean pressure it had in x0 (docs/method.md §5.6), over its
     members that are ``mean_of`` (N,) bool (e.g. the fluid; None: all of them).
     """
-    if preconditioner not in ("jacobi", "none"):
-        raise ValueError(f"preconditioner = {preconditioner!r} is not one of jacobi, none")
+    if preconditioner not in PRECONDITIONERS:
+        raise ValueError(f"preconditioner = {preconditioner!r} is not one of "
+                         f"{', '.join(PRECONDITIONERS)}")
     comp = isolated_components(sys)
     matvec, diag = make_operator(sys, comp)
     rhs = reduce_rhs(sys, source, offset)
