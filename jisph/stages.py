@@ -136,7 +136,7 @@ def density_and_surface(pr: Pairs, m: Array, lay: Layout, *, beta, rho0: float, 
         # a full support has ∇·r = 2, ≈ 1.85 one row under a flat surface; it keeps jittered or
         # slowly thinning interior particles off the surface. Walls keep the density test
         # alone: their dummies fill ∇·r.
-        divr = -jnp.sum(ops.gather(m / rho0, pr.j) * pr.f * pr.r**2, axis=1)
+        divr = ops.position_divergence(pr, m, rho0)
         surface = surface & ((divr < surface_divr) | ~lay.solved)
     if lay.has_body:  # the body's inner layers are dummies, never surface particles
         surface = surface & lay.in_ppe

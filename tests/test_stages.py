@@ -62,6 +62,43 @@ def test_surface_is_the_top_row_of_the_resting_lattice(tank):
     assert np.array_equal(surface & fl, top)
 
 
+def test_divr_on_the_rows_and_at_the_contact_lines(tank):
+    """The ∇·r values the surface threshold sits between (docs/method.md §6.1, h = 1.4 dx):
+    2 in the bulk, 1.84 one row under a flat surface, 1.24 on it, 1.48 at a wall's contact
+    line, and 1.73 at the water line against the floating cylinder's hull (dx = a/10), where
+    ρ* = 0.945 ρ0 already fails the density test: the preset 1.5 solves that particle as
+    interior, the threshold 1.7 flags it once the descending hull leaves it ≈ 0.03 thinner."""
+    from jisph.scenes import floating_cylinder as fc
+
+    p0, lay = tank["p0"], tank["lay"]
+    divr = np.asarray(ops.position_divergence(tank["pr"], p0.m, 1000.0))
+    r, fl = np.asarray(p0.r), np.asarray(lay.fluid)
+    depth = np.round((r[fl, 1].max() - r[:, 1]) / 0.01)
+    x_in = (r[:, 0] > r[fl, 0].min() + 1.5 * 0.01) & (r[:, 0] < r[fl, 0].max() - 1.5 * 0.01)
+    x_end = (r[:, 0] < r[fl, 0].min() + 1e-9) | (r[:, 0] > r[fl, 0].max() - 1e-9)
+    assert divr[fl & (depth == 0) & x_in] == pytest.approx(1.243, abs=2e-3)
+    assert divr[fl & (depth == 0) & x_end] == pytest.approx(1.476, abs=2e-3)
+    assert divr[fl & (depth == 1) & x_in] == pytest.approx(1.842, abs=2e-3)
+    assert divr[fl & (depth >= 3)].min() > 1.96
+
+    model = get_model("MODEL4")
+    dx = fc.RADIUS / 10
+    scene = fc.build(model=model, dx=dx, width=0.3, depth=0.16)
+    sim = Simulation(scene, model)
+    p = sim.particles
+    pr = ops.make_pairs(p.r, sim.nbrs.idx, sim.h)
+    rho = np.asarray(ops.summation_density(pr, p.m, sim.h))
+    divr = np.asarray(ops.position_divergence(pr, p.m, 1000.0))
+    r, fl = np.asarray(p.r), np.asarray(p.kind) == Kind.FLUID
+    gap = np.linalg.norm(r - np.asarray(scene.body.centre), axis=1) - fc.RADIUS
+    top = np.flatnonzero(fl & (r[:, 1] > r[fl, 1].max() - 1e-9))
+    i = top[np.argmin(gap[top])]  # the water-line particle against the hull
+    assert gap[i] < 0.1 * dx
+    assert rho[i] == pytest.approx(944.9, abs=0.5) and rho[i] < model.beta * 1000.0
+    assert divr[i] == pytest.approx(1.735, abs=2e-3)
+    assert model.surface_divr < divr[i] < 1.75
+
+
 def test_contact_line_walls_are_not_solved(tank):
     p0, lay, model = tank["p0"], tank["lay"], tank["model"]
     pr = tank["pr"]
