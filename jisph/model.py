@@ -67,7 +67,10 @@ class Model:
         test alone). ∇·r is 2 in a full support, ≈ 1.85 one row under a flat surface and
         ≈ 1.24 on it, and it moves much less than ρ when particles are displaced: with the
         density test alone, 12 % of the interior particles of a ±0.1 dx jittered layout and the
-        whole row under a slowly drifting surface are flagged (docs/method.md §6.1).
+        whole row under a slowly drifting surface are flagged (docs/method.md §6.1). At contact
+        lines ∇·r is 1.48 (flat wall) to 1.73 (against a convex hull): 1.7 flags the water line
+        at a moving body and stops MODEL4's churn there, but drops MODEL1's dam-break front
+        through the floor (docs/validation.md, Contact lines).
     h_over_dx: smoothing length over spacing, in [1, 2]; default 1.4 (docs/method.md §3: at
         1.3 a square lattice under pressure is unstable to a shear of alternate rows with the
         CISPH gradient, at 1.5 the GC models lose accuracy).
