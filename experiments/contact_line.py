@@ -8,9 +8,9 @@ density and ∇·r (docs/method.md §6.1), with the body's heave and heave speed
 
 Writes <out>/contact_line.csv (variant, step, t, ...), <out>/contact_line.png (max fluid speed
 against t per variant, and the pressure of the fastest particle) and prints a summary line per
-variant (max speed before and after t_split).
-    python experiments/contact_line.py --model MODEL4 --t-end 0.125 \
-        --variant preset --variant divr1.7:surface_divr=1.7 --variant density:surface_divr=None
+variant (max speed up to t_split and overall, and the state of the fastest particle).
+    python experiments/contact_line.py --model MODEL4 --t-end 0.125 --variant preset \
+        --variant surface_divr=1.7:surface_divr=1.7 --variant density_only:surface_divr=None
 """
 
 from __future__ import annotations
@@ -83,7 +83,7 @@ def main() -> None:
     p.add_argument("--dx", type=float, default=fc.RADIUS / 10, help="spacing [m] (default a/10)")
     p.add_argument("--t-end", type=float, default=0.125, help="end [s] (default 0.125)")
     p.add_argument("--t-split", type=float, default=0.1,
-                   help="the summary's max speed before and after this time [s]")
+                   help="the summary also gives the max speed up to this time [s]")
     p.add_argument("--variant", action="append", default=[], metavar="LABEL[:F=V,...]",
                    help="a run: label and comma-separated model overrides (repeatable)")
     p.add_argument("--out", default="experiments/out/contact_line")

@@ -67,7 +67,7 @@ def test_divr_on_the_rows_and_at_the_contact_lines(tank):
     2 in the bulk, 1.84 one row under a flat surface, 1.24 on it, 1.48 at a wall's contact
     line, and 1.73 at the water line against the floating cylinder's hull (dx = a/10), where
     ρ* = 0.945 ρ0 already fails the density test: the preset 1.5 solves that particle as
-    interior, the threshold 1.7 flags it once the descending hull leaves it ≈ 0.03 thinner."""
+    interior; the option 1.7 flags it once ∇·r has fallen by 0.035 as the hull descends."""
     from jisph.scenes import floating_cylinder as fc
 
     p0, lay = tank["p0"], tank["lay"]
