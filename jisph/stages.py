@@ -127,9 +127,10 @@ def predictor(pr_n: Pairs, p: Particles, rho_n: Array, g: Array, dt, *, nu: floa
 
 
 def density_and_surface(pr: Pairs, m: Array, lay: Layout, *, beta, rho0: float, h: float,
-                        surface_divr: float | None):
+                        surface_divr: float | None, surface_divr_body: float | None = None):
     """(ρ*, surface): the summation density at r* and the free-surface flag, ρ* < βρ0 and,
-    with ``surface_divr``, ∇·r < surface_divr for solved particles (docs/method.md §6.1)."""
+    with ``surface_divr``, ∇·r < surface_divr for solved particles (``surface_divr_body`` for
+    those with a body particle in their support) (docs/method.md §6.1)."""
     rho_s = ops.summation_density(pr, m, h)
     surface = ppe.free_surface(rho_s, lay.kind, beta, rho0)
     if surface_divr is not None:
@@ -137,7 +138,11 @@ def density_and_surface(pr: Pairs, m: Array, lay: Layout, *, beta, rho0: float, 
         # slowly thinning interior particles off the surface. Walls keep the density test
         # alone: their dummies fill ∇·r.
         divr = ops.position_divergence(pr, m, rho0)
-        surface = surface & ((divr < surface_divr) | ~lay.solved)
+        limit = surface_divr
+        if lay.has_body and surface_divr_body is not None:
+            at_body = jnp.any(ops.gather(lay.body, pr.j) & pr.valid, axis=1)
+            limit = jnp.where(at_body, surface_divr_body, surface_divr)
+        surface = surface & ((divr < limit) | ~lay.solved)
     if lay.has_body:  # the body's inner layers are dummies, never surface particles
         surface = surface & lay.in_ppe
     return rho_s, surface
