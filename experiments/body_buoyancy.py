@@ -43,7 +43,7 @@ def main() -> None:
         model = jisph.get_model(name)
         if args.body_reaction is not None:
             model = model.replace(body_reaction=args.body_reaction)
-        scene = fc.build(model=model, dx=a / args.lod)
+        scene = fc.build(h_over_dx=model.h_over_dx, dx=a / args.lod)
         sim = jisph.Simulation(scene, model)
         c0 = np.asarray(sim.initial_state().body.centre)
         fluid = scene.kind == Kind.FLUID

@@ -52,7 +52,7 @@ CASES = ("CASE1", "CASE2", "CASE3", "CASE4")
 
 
 def scene(model, case, geo):
-    return og.build(model=model, case=case, **geo)
+    return og.build(h_over_dx=model.h_over_dx, case=case, **geo)
 
 
 def evaluate(model, alpha, case, geo, t_end, dtype):

@@ -41,7 +41,7 @@ def _variant(text: str) -> tuple[str, dict]:
 
 
 def trace(model: jisph.Model, *, dx: float, t_end: float, label: str) -> list[tuple]:
-    scene = fc.build(model=model, dx=dx)
+    scene = fc.build(h_over_dx=model.h_over_dx, dx=dx)
     sim = jisph.Simulation(scene, model)
     state, nbrs = sim.initial_state(), sim.nbrs
     step = jax.jit(sim.make_step(None))

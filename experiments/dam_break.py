@@ -45,7 +45,7 @@ def front_error(t_dimless, z, source_t, source_z):
 
 def run_model(name: str, lod: int, t_end: float, a: float, overrides: dict, out: Path) -> dict:
     model = get_model(name, **overrides)
-    scene = db.build(model=model, a=a, dx=a / lod)
+    scene = db.build(h_over_dx=model.h_over_dx, a=a, dx=a / lod)
     sim = Simulation(scene, model)
     ts = db.time_scale(a)
     row = {"model": name, "n": scene.n, "status": "ok", "error": ""}

@@ -84,7 +84,7 @@ def main() -> None:
     t_all = time.perf_counter()
     for name in [m.strip() for m in a.models.split(",") if m.strip()]:
         model = jisph.get_model(name, **jisph.model.parse_overrides(a.set))
-        scene = fc.build(model=model, dx=dx, width=width, depth=depth,
+        scene = fc.build(h_over_dx=model.h_over_dx, dx=dx, width=width, depth=depth,
                          y0=0.0 if a.equilibrium else fc.Y0, coupling=a.coupling)
         sim = jisph.Simulation(scene, model, dtype=a.dtype)
         t0 = time.perf_counter()

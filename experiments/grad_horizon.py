@@ -57,7 +57,7 @@ FIELDS = ("alpha_ds", "kappa")
 
 
 def make_sim(dt: float) -> Simulation:
-    sc = og.build(model=MODEL3, case="CASE4", dx=0.01, width=0.2, depth=0.05, dt=dt)
+    sc = og.build(h_over_dx=MODEL3.h_over_dx, case="CASE4", dx=0.01, width=0.2, depth=0.05, dt=dt)
     sc = dataclasses.replace(sc, physics=dataclasses.replace(sc.physics, cg_tol=1e-12))
     return Simulation(sc, MODEL3)
 

@@ -55,7 +55,7 @@ def main() -> None:
     m = jisph.MODEL1
 
     def scene(**kw):
-        return hydrostatic.build(model=m, dx=0.005, width=a.width, **kw)
+        return hydrostatic.build(h_over_dx=m.h_over_dx, dx=0.005, width=a.width, **kw)
 
     rows = []
 

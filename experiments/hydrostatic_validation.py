@@ -36,7 +36,7 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     overrides = jisph.model.parse_overrides(a.set)
     m = jisph.get_model(a.model, **overrides)
-    sc = hydrostatic.build(model=m, nu=a.nu)
+    sc = hydrostatic.build(h_over_dx=m.h_over_dx, nu=a.nu)
     sim = jisph.Simulation(sc, m, dtype=a.dtype)
     res = sim.run(a.t_end, progress=False, chunk_steps=200, out=out / f"{a.model}_{a.dtype}.h5")
     rep = {"model": a.model, "overrides": overrides, "dtype": a.dtype, "nu": a.nu, "n": sc.n,

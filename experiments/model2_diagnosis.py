@@ -44,7 +44,8 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     rows, series = [], {}
     for name, model in VARIANTS.items():
-        scene = oscillating_gravity.build(model=model, case=a.case, dx=a.dx, width=a.width)
+        scene = oscillating_gravity.build(h_over_dx=model.h_over_dx, case=a.case, dx=a.dx,
+                                          width=a.width)
         sim = jisph.Simulation(scene, model)
         t0 = time.perf_counter()
         row = {"variant": name, "dx": a.dx, "case": a.case, "t_end": a.t_end, "status": "ok"}

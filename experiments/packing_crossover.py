@@ -29,7 +29,7 @@ def main() -> None:
     m = jisph.MODEL1
     rows = []
     for width in (float(w) for w in a.widths.split(",")):
-        sc = hydrostatic.build(model=m, dx=0.005, width=width)
+        sc = hydrostatic.build(h_over_dx=m.h_over_dx, dx=0.005, width=width)
         sims = {p: jisph.Simulation(sc, m, dtype="float32", pack_pairs=p) for p in (True, False)}
         best = {p: float("inf") for p in sims}
         for rep in range(6):

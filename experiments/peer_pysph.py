@@ -47,7 +47,7 @@ COLUMNS = ["code", "n", "dt_mean", "steps", "wall_s", "wall_per_sim_s", "bottom_
 
 
 def build_scene(dx: float, width: float, depth: float):
-    return hydrostatic.build(model=jisph.MODEL1, dx=dx, width=width, depth=depth)
+    return hydrostatic.build(h_over_dx=jisph.MODEL1.h_over_dx, dx=dx, width=width, depth=depth)
 
 
 def run_jisph(sc, t_end: float, dtype: str) -> dict:

@@ -50,7 +50,7 @@ def main() -> None:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     model = jisph.MODEL1
-    sc = hydrostatic.build(model=model, dx=0.005, width=0.4)
+    sc = hydrostatic.build(h_over_dx=model.h_over_dx, dx=0.005, width=0.4)
     sim = jisph.Simulation(sc, model, dtype=a.dtype, pack_pairs=True)  # the packed step
     st = sim.run(0.05, progress=False, chunk_steps=100).state
     step = sim.make_step(None)

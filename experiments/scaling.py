@@ -54,7 +54,7 @@ def measure(n_target: int, dtype: str, steps: int, refine: bool = False) -> dict
         width = 0.4 if refine else 50.0
         dx = math.sqrt(width * depth / n_target)
     model = jisph.MODEL1
-    sc = hydrostatic.build(model=model, dx=dx, width=width, depth=depth)
+    sc = hydrostatic.build(h_over_dx=model.h_over_dx, dx=dx, width=width, depth=depth)
     sim = jisph.Simulation(sc, model, dtype=dtype)
     dt = sc.physics.dt_max
     sim.run(steps * dt, progress=False, chunk_steps=steps)  # compile + first steps

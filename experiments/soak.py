@@ -104,11 +104,11 @@ def soak(scene_name: str, *, steps: int, dtype: str, model_name: str, coarse: bo
     if scene_name == "hydrostatic":
         kw = dict(dx=0.02, width=0.2, depth=0.1) if coarse else dict(dx=0.005, width=1.0,
                                                                     depth=0.1)
-        scene = hydrostatic.build(model=model, **kw)
+        scene = hydrostatic.build(h_over_dx=model.h_over_dx, **kw)
         depth, probe = kw["depth"], "bottom"
     else:
         # the spray rises high above the walls after the run-up: give the search box 3a of room
-        scene = dam_break.build(model=model, dx=0.146 / 10 if coarse else None,
+        scene = dam_break.build(h_over_dx=model.h_over_dx, dx=0.146 / 10 if coarse else None,
                                 headroom=3 * 0.146)
         depth, probe = None, None
     sim = jisph.Simulation(scene, model, dtype=dtype)

@@ -98,8 +98,8 @@ def run_one(model, l_over_dx: int, t_omega_end: float, t_omega_acc: float, out: 
     from jisph.observers import StepBudget
     from jisph.scenes import square_patch as sp
 
-    scene = sp.build(model=model, l_over_dx=l_over_dx, side=side, omega=omega,
-                     t_omega_max=max(t_omega_end, 2.0))
+    scene = sp.build(h_over_dx=model.h_over_dx, courant=model.courant, l_over_dx=l_over_dx,
+                     side=side, omega=omega, t_omega_max=max(t_omega_end, 2.0))
     sim = Simulation(scene, model, dtype=dtype)
     rho0 = scene.physics.rho0
     scale = rho0 * omega**2 * side**2

@@ -47,7 +47,8 @@ def linearise(model: jisph.Model, *, width: float, depth: float, dx: float, dt_f
               t0: float):
     """Eigenvalues and eigenvectors of the step map about the tank at time t0 [s]."""
     dt_max = dt_factor * 0.05 * dx / np.sqrt(9.81 * depth)
-    sc = hydrostatic.build(model=model, dx=dx, width=width, depth=depth, dt_max=dt_max)
+    sc = hydrostatic.build(h_over_dx=model.h_over_dx, dx=dx, width=width, depth=depth,
+                           dt_max=dt_max)
     sim = jisph.Simulation(sc, model, dtype="float64")
     # start a few steps in: at t = 0 every speed is exactly 0 and |u| is not differentiable
     st = sim.run(t0, progress=False, chunk_steps=5).state
@@ -87,7 +88,7 @@ def shear_stiffness(h_over_dx: float, *, dx: float = 0.01, width: float = 0.1,
     from jisph.transforms import gc_gradient
 
     model = jisph.get_model("MODEL1", h_over_dx=h_over_dx)
-    sc = hydrostatic.build(model=model, dx=dx, width=width, depth=depth)
+    sc = hydrostatic.build(h_over_dx=model.h_over_dx, dx=dx, width=width, depth=depth)
     sim = jisph.Simulation(sc, model)
     h = h_over_dx * dx
     r0 = np.asarray(sc.r, float)

@@ -51,7 +51,7 @@ def _write(path: Path, rows: list[dict]) -> None:
 
 def forces() -> list[dict]:
     model = jisph.MODEL1
-    sc = hydrostatic.build(model=model, dx=DX, width=WIDTH)
+    sc = hydrostatic.build(h_over_dx=model.h_over_dx, dx=DX, width=WIDTH)
     sim = jisph.Simulation(sc, model)
     h = model.h_over_dx * DX
     r0 = np.asarray(sc.r, float)
@@ -89,7 +89,7 @@ def drift() -> list[dict]:
     out = []
     for gamma in (0.0, 0.01):
         model = jisph.MODEL1.replace(nu_num=5e-3, density_relaxation=gamma)
-        sc = hydrostatic.build(model=model, dx=DX, width=WIDTH)
+        sc = hydrostatic.build(h_over_dx=model.h_over_dx, dx=DX, width=WIDTH)
         sim = jisph.Simulation(sc, model)
         fl = sc.kind == 0
         rows_of = np.round(sc.r[:, 1] / DX).astype(int)
@@ -112,7 +112,7 @@ def variants(t_end: float) -> tuple[list[dict], dict]:
     out, series = [], {}
     for label, kw in VARIANTS:
         model = jisph.MODEL1.replace(**kw)
-        sc = hydrostatic.build(model=model, dx=DX, width=WIDTH)
+        sc = hydrostatic.build(h_over_dx=model.h_over_dx, dx=DX, width=WIDTH)
         res = jisph.Simulation(sc, model).run(t_end, progress=False, chunk_steps=200)
         t, sp, ns = res.time, res.info["max_speed"], res.info["n_surface"]
         ok = t > 1e-3

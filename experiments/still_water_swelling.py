@@ -36,7 +36,7 @@ def _top(r: np.ndarray, sel: np.ndarray) -> float:
 
 def held(variant: str, **overrides) -> dict:
     model = jisph.get_model("MODEL4", **overrides)
-    scene = fc.build(model=model, dx=DX, y0=0.0, dof=(False, False, False))
+    scene = fc.build(h_over_dx=model.h_over_dx, dx=DX, y0=0.0, dof=(False, False, False))
     res = jisph.Simulation(scene, model).run(1.0, progress=False, chunk_steps=100)
     t, f = res.time, res.probes["force_y"]
     fluid = scene.kind == Kind.FLUID
@@ -53,7 +53,7 @@ def held(variant: str, **overrides) -> dict:
 
 def surface_row(name: str) -> dict:
     model = jisph.get_model(name)
-    scene = hydrostatic.build(model=model, dx=DX, width=0.6, depth=0.4)
+    scene = hydrostatic.build(h_over_dx=model.h_over_dx, dx=DX, width=0.6, depth=0.4)
     sim = jisph.Simulation(scene, model)
     fluid = scene.kind == Kind.FLUID
     top0 = scene.r[fluid, 1].max()

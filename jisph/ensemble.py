@@ -160,13 +160,13 @@ class Ensemble:
         transform: Callable[[Scene], Scene] | None = None,
         **build_kwargs,
     ) -> Ensemble:
-        """Members ``build(model=model, seed=s, **build_kwargs)`` for every seed s.
+        """Members ``build(h_over_dx=model.h_over_dx, seed=s, **build_kwargs)`` for every seed s.
 
         transform: applied to each built scene (e.g. ``lambda s: translate_scene(s, off)``).
         """
-        scenes = [build(model=model, seed=int(s), **build_kwargs) for s in seeds]
-        if transform is not None:
-            scenes = [transform(s) for s in scenes]
+        kw = {"h_over_dx": model.h_over_dx, **build_kwargs}
+        scenes = [transform(build(seed=int(s), **kw)) if transform else build(seed=int(s), **kw)
+                  for s in seeds]
         ens = cls(scenes, model, dtype=dtype, devices=devices, skin=skin,
                   capacity_multiplier=capacity_multiplier)
         ens.seeds = [int(s) for s in seeds]

@@ -45,7 +45,7 @@ def field_probes(scene):
 
 
 def test_twin_experiment_recovers_alpha():
-    names = field_probes(og.build(model=MODEL3, **TWIN))[1]
+    names = field_probes(og.build(**TWIN))[1]
     ens = Ensemble.from_seeds(og.build, [0, 1, 2], MODEL3,
                               transform=lambda s: field_probes(s)[0], **TWIN)
     target = twin_target(ens, 0.85, n_steps=N_STEPS, probe=names)
@@ -62,7 +62,7 @@ def test_twin_experiment_recovers_alpha():
 
 
 def twin_sim():
-    return Simulation(og.build(model=MODEL3, **TWIN), MODEL3)
+    return Simulation(og.build(**TWIN), MODEL3)
 
 
 def test_unconstrained_round_trip():
@@ -83,7 +83,7 @@ def test_calibrate_rejects_bad_input():
         calibrate(sim, np.zeros(4), n_steps=3)
     with pytest.raises(ValueError, match="probe"):
         calibrate(sim, np.zeros(3), n_steps=3, probe="nope")
-    adaptive = Simulation(hydrostatic.build(model=MODEL3, width=0.1, depth=0.05, dx=0.01), MODEL3)
+    adaptive = Simulation(hydrostatic.build(width=0.1, depth=0.05, dx=0.01), MODEL3)
     with pytest.raises(ValueError, match="fixed time step"):
         calibrate(adaptive, np.zeros(3), n_steps=3, probe=adaptive.scene.probes[0].name)
 

@@ -25,7 +25,7 @@ N_STEPS = 8
 
 
 def test_kappa_calibrated_against_reference_centre_pressure():
-    sc = square_patch.build(model=MODEL4, l_over_dx=12, dt=2e-3, t_omega_max=1.0)
+    sc = square_patch.build(l_over_dx=12, dt=2e-3, t_omega_max=1.0)
     sim = Simulation(sc, MODEL4, dtype="float64")
     res = calibrate(sim, sc.theory["center"], n_steps=N_STEPS, probe="center", fit=("kappa",),
                     init={"kappa": 0.35}, learning_rate=0.15, max_iters=12)
@@ -37,7 +37,7 @@ def test_kappa_calibrated_against_reference_centre_pressure():
 
 
 def test_alpha_ds_gradient_against_reference_centre_pressure():
-    sc = square_patch.build(model=MODEL4, l_over_dx=12, jitter=0.3, seed=1, dt=2e-3,
+    sc = square_patch.build(l_over_dx=12, jitter=0.3, seed=1, dt=2e-3,
                             t_omega_max=1.0)
     sim = Simulation(sc, MODEL4, dtype="float64")
     res = calibrate(sim, sc.theory["center"], n_steps=N_STEPS, probe="center",

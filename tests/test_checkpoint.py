@@ -21,7 +21,7 @@ KW = dict(progress=False, chunk_steps=5, snapshot_every=0.005)
 
 
 def _scene():
-    return hydrostatic.build(model=jisph.MODEL1, dx=0.02, width=0.2, depth=0.1)
+    return hydrostatic.build(dx=0.02, width=0.2, depth=0.1)
 
 
 # Leaves a run file as a SIGKILL-ed run does: open in SWMR mode ("open for writing" mark set)
@@ -199,7 +199,7 @@ def test_bad_checkpoints_fail_clearly(fresh, straight, tmp_path):
 def test_a_floating_body_restarts_bit_for_bit(tmp_path, monkeypatch):
     from jisph.scenes import floating_cylinder
 
-    scene = floating_cylinder.build(model=jisph.MODEL1, dx=floating_cylinder.RADIUS / 4,
+    scene = floating_cylinder.build(dx=floating_cylinder.RADIUS / 4,
                                     width=0.6, depth=0.25)
     kw = dict(progress=False, chunk_steps=5)
     t_end = 0.02

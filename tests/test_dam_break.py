@@ -14,7 +14,7 @@ A = 0.146
 
 
 def test_scene_geometry_and_probes():
-    scene = SCENES["dam-break"](model=jisph.MODEL1, dx=A / 16)
+    scene = SCENES["dam-break"](dx=A / 16)
     assert scene.name == "dam-break"
     assert scene.count(Kind.FLUID) == 16 * 32  # a wide, 2a high
     fluid = scene.r[scene.kind == Kind.FLUID]
@@ -28,19 +28,19 @@ def test_scene_geometry_and_probes():
 
 def test_headroom_sets_the_search_box_above_the_walls():
     dx = A / 16
-    walls_top = db.build(model=jisph.MODEL1, dx=dx).r[:, 1].max()  # the walls' top row
-    assert db.build(model=jisph.MODEL1, dx=dx).upper[1] == pytest.approx(walls_top + A + 2 * dx)
-    tall = db.build(model=jisph.MODEL1, dx=dx, headroom=3 * A)
+    walls_top = db.build(dx=dx).r[:, 1].max()  # the walls' top row
+    assert db.build(dx=dx).upper[1] == pytest.approx(walls_top + A + 2 * dx)
+    tall = db.build(dx=dx, headroom=3 * A)
     assert tall.upper[1] == pytest.approx(walls_top + 3 * A) and tall.config["headroom"] == 3 * A
 
 
 def test_bad_input_names_the_parameter():
     with pytest.raises(ValueError, match="headroom = "):
-        db.build(model=jisph.MODEL1, headroom=-0.01)
+        db.build(headroom=-0.01)
     with pytest.raises(ValueError, match="a = "):
-        db.build(model=jisph.MODEL1, a=-0.1)
+        db.build(a=-0.1)
     with pytest.raises(ValueError, match="too coarse"):
-        db.build(model=jisph.MODEL1, dx=A / 4)
+        db.build(dx=A / 4)
 
 
 def test_experimental_fronts():
@@ -56,7 +56,7 @@ def test_experimental_fronts():
 
 def test_extent_probes_follow_the_fluid():
     model = jisph.MODEL1
-    scene = db.build(model=model, dx=A / 16)
+    scene = db.build(h_over_dx=model.h_over_dx, dx=A / 16)
     res = jisph.Simulation(scene, model).run(5 * db.time_scale(A) * 0.01, progress=False,
                                              chunk_steps=10)
     r = np.asarray(res.state.particles.r)
@@ -73,7 +73,7 @@ def test_extent_probes_follow_the_fluid():
 def collapse():
     """MODEL1 at dx = a/20 (800 fluid particles) to T = 3."""
     model = jisph.MODEL1
-    scene = db.build(model=model, dx=A / 20)
+    scene = db.build(h_over_dx=model.h_over_dx, dx=A / 20)
     res = jisph.Simulation(scene, model).run(3.0 * db.time_scale(A), progress=False,
                                              chunk_steps=100)
     return scene, res
@@ -111,7 +111,7 @@ def _left_wall_zigzag(model, lod=20, t_end=0.05):
     """Largest 2dx zigzag (a quarter of the second difference) of the left-wall pressures
     above mid-column height [Pa] after t_end [s], and the closest fluid particle to the wall
     [dx]."""
-    scene = db.build(model=model, dx=A / lod)
+    scene = db.build(h_over_dx=model.h_over_dx, dx=A / lod)
     res = jisph.Simulation(scene, model).run(t_end, progress=False, chunk_steps=50)
     p = np.asarray(res.state.particles.p)
     r = np.asarray(res.state.particles.r)

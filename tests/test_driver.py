@@ -14,14 +14,14 @@ from jisph.scenes import SceneBuilder, hydrostatic, oscillating_gravity
 
 
 def small(model=jisph.MODEL1, **kw):
-    return hydrostatic.build(model=model, dx=0.02, width=0.2, **kw)
+    return hydrostatic.build(h_over_dx=model.h_over_dx, dx=0.02, width=0.2, **kw)
 
 
 @pytest.mark.parametrize(
     "call, words",
     [
-        (lambda: hydrostatic.build(model=jisph.MODEL1, dx=0.0), "dx"),
-        (lambda: hydrostatic.build(model=jisph.MODEL1, dx=-0.01), "dx"),
+        (lambda: hydrostatic.build(dx=0.0), "dx"),
+        (lambda: hydrostatic.build(dx=-0.01), "dx"),
         (lambda: jisph.Model(h_over_dx=2.5), "h_over_dx"),
         (lambda: jisph.Model(h_over_dx=0.9), "[1.0, 2.0]"),
         (lambda: SceneBuilder(dx=0.01, h_over_dx=2.1), "h_over_dx"),
@@ -31,7 +31,7 @@ def small(model=jisph.MODEL1, **kw):
         (lambda: jisph.Model(alpha_ds=1.2), "alpha_ds"),
         (lambda: jisph.Model(ds=True, alpha_ds=0.95, courant=0.1), "courant"),
         (lambda: jisph.Model(laplacian="fancy"), "hl, hl_kernel, shao_lo"),
-        (lambda: oscillating_gravity.build(model=jisph.MODEL1, case="CASE7"), "CASE1"),
+        (lambda: oscillating_gravity.build(case="CASE7"), "CASE1"),
     ],
 )
 def test_bad_input_named(call, words):
@@ -50,6 +50,28 @@ def test_bad_run_arguments():
         jisph.Simulation(small(), jisph.MODEL1, dtype="float16")
     with pytest.raises(ValueError, match="h_over_dx"):
         jisph.Simulation(small(), jisph.MODEL1.replace(h_over_dx=1.5))
+
+
+def test_scene_builders_take_h_over_dx_and_build_scene_makes_a_scene_for_a_model():
+    import inspect
+    import math
+
+    from jisph.scenes import SCENES, build_scene
+
+    for name, build in SCENES.items():
+        params = inspect.signature(build).parameters
+        assert "model" not in params and "h_over_dx" in params, name
+    wide = jisph.MODEL1.replace(h_over_dx=1.5)
+    scene = build_scene("hydrostatic", wide, dx=0.05, width=0.3, depth=0.2)
+    assert scene.h_over_dx == 1.5
+    jisph.Simulation(scene, wide)
+    with pytest.raises(ValueError, match="h_over_dx"):
+        jisph.Simulation(hydrostatic.build(dx=0.05, width=0.3, depth=0.2), wide)
+    slow = jisph.get_model("MODEL4", courant=0.05)
+    patch = build_scene("square-patch", slow, l_over_dx=10)
+    assert patch.physics.dt_max == pytest.approx(0.05 * 0.1 / (1.0 / math.sqrt(2.0)))
+    with pytest.raises(ValueError, match="courant"):
+        SCENES["square-patch"](l_over_dx=10, courant=1.5)
 
 
 def test_fluid_outside_tank():
@@ -72,7 +94,7 @@ def test_fluid_outside_every_tank_is_refused():
 
 
 def test_amplifying_gravity_refused_past_reversal():
-    scene = oscillating_gravity.build(model=jisph.MODEL1, case="CASE1", dx=0.02, width=0.2)
+    scene = oscillating_gravity.build(case="CASE1", dx=0.02, width=0.2)
     sim = jisph.Simulation(scene, jisph.MODEL1)
     with pytest.raises(ValueError, match="1.2216"):
         sim.run(1.25, progress=False)
@@ -98,7 +120,7 @@ def test_nan_guard_reports_step_and_time_and_keeps_file(tmp_path):
 
 
 def test_overflow_is_recovered_and_matches_ample_capacity():
-    scene = hydrostatic.build(model=jisph.MODEL1, dx=0.02, width=0.2, jitter=0.2, seed=3)
+    scene = hydrostatic.build(dx=0.02, width=0.2, jitter=0.2, seed=3)
     ample = jisph.Simulation(scene, jisph.MODEL1, capacity_multiplier=1.5)
     tight = jisph.Simulation(scene, jisph.MODEL1, capacity_multiplier=0.7)
     assert bool(tight.nbrs.did_buffer_overflow)  # deliberately too small
@@ -206,7 +228,7 @@ def test_support_packing_overflow_is_recovered(monkeypatch):
     the chunk, and the run matches an unpacked one to round-off."""
     from jisph import operators as ops
 
-    scene = hydrostatic.build(model=jisph.MODEL1, dx=0.02, width=0.2, jitter=0.2, seed=3)
+    scene = hydrostatic.build(dx=0.02, width=0.2, jitter=0.2, seed=3)
     ample = jisph.Simulation(scene, jisph.MODEL1, pack_pairs=False).run(
         0.02, progress=False, chunk_steps=5
     )
@@ -328,7 +350,7 @@ def test_compile_time_is_reported_apart_from_the_run():
 def test_a_custom_scene_gets_the_built_in_time_step_cap():
     """A tank built by hand without a time step is capped like the built-in one, so it runs
     the same steps (a larger step lets a period-2 pressure oscillation grow)."""
-    ref = hydrostatic.build(model=jisph.MODEL1, dx=0.02, width=0.2, depth=0.1)
+    ref = hydrostatic.build(dx=0.02, width=0.2, depth=0.1)
     b = SceneBuilder(dx=0.02, name="hydrostatic").add_tank(width=0.2, height=0.1 + 4 * 0.02)
     b.add_fluid((0.02, 0.02), (0.18, 0.1 + 1e-9)).set_gravity(9.81).set_viscosity(1e-6)
     b.pad_domain(top=0.04).probe_particle("bottom", (0.1, 0.0), kind=jisph.Kind.WALL)

@@ -42,7 +42,7 @@ def test_members_equal_single_runs(ensemble_run):
     ref = np.asarray(ens.nbrs.reference_position)
     assert np.any(np.abs(ref - (r0 - ens.search.origin)) > 0)
     b = len(SEEDS) - 1
-    alone = Simulation(og.build(model=MODEL3, seed=SEEDS[b], **KW), MODEL3, skin=SKIN)
+    alone = Simulation(og.build(seed=SEEDS[b], **KW), MODEL3, skin=SKIN)
     single = alone.run(T_END, chunk_steps=10, progress=False)
     member = res.members[b]
     np.testing.assert_allclose(member.time, single.time, rtol=0, atol=1e-15)
@@ -65,8 +65,8 @@ def test_metrics_mean_and_spread(ensemble_run):
 
 
 def test_members_must_share_statics():
-    a = og.build(model=MODEL3, seed=0, **KW)
-    b = og.build(model=MODEL3, seed=1, **{**KW, "width": 0.25})
+    a = og.build(seed=0, **KW)
+    b = og.build(seed=1, **{**KW, "width": 0.25})
     with pytest.raises(ValueError, match="member 1"):
         Ensemble([a, b], MODEL3)
 

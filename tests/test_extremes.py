@@ -40,7 +40,7 @@ def _run(model, scene, t_end, dtype="float64"):
 
 def test_courant_half_stays_bounded():
     m = M1.replace(courant=0.5)
-    sc = hydrostatic.build(model=m, dt_max=2e-3, **TANK)
+    sc = hydrostatic.build(h_over_dx=m.h_over_dx, dt_max=2e-3, **TANK)
     res = _run(m, sc, 0.3)
     assert res.rmse("bottom", sc.theory["bottom"]) < 100.0
     assert res.info["max_speed"].max() < 0.1
@@ -53,13 +53,13 @@ def test_courant_half_with_ds_is_refused():
 
 
 def test_irregularity_03_without_ds_stays_bounded():
-    sc = og.build(model=M1, case="CASE4", jitter=0.3, **TANK)
+    sc = og.build(case="CASE4", jitter=0.3, **TANK)
     res = _run(M1, sc, 0.2)
     assert res.rmse("wall", sc.theory["wall"]) < 80.0  # measured 34.8
 
 
 def test_irregularity_03_with_ds_stays_bounded():
-    sc = og.build(model=M3, case="CASE4", jitter=0.3, **TANK)
+    sc = og.build(case="CASE4", jitter=0.3, **TANK)
     assert sc.config["relaxation"]["closest_pair_dx_after"] >= 0.9 - 1e-4
     res = _run(M3, sc, 0.2)
     assert res.time[-1] == pytest.approx(0.2)
@@ -69,7 +69,7 @@ def test_irregularity_03_with_ds_stays_bounded():
 
 def test_alpha_ds_half_stays_bounded():
     m = M3.replace(alpha_ds=0.5)
-    sc = og.build(model=m, case="CASE4", **TANK)
+    sc = og.build(h_over_dx=m.h_over_dx, case="CASE4", **TANK)
     res = _run(m, sc, 0.2)
     assert res.rmse("wall", sc.theory["wall"]) < 300.0
     assert res.info["ds_active_fraction"].max() < 0.01  # pairs hardly ever come within 0.5 dx
@@ -79,7 +79,7 @@ def test_alpha_ds_095_stays_finite_but_churns():
     # DS at 0.95 dx pushes apart pairs that ordinary motion brings that close: the tank churns
     # (measured RMSE 216 Pa, max speed 2.07 m/s) but the run stays finite and inside the tank
     m = M3.replace(alpha_ds=0.95, courant=0.05)
-    sc = og.build(model=m, case="CASE4", **TANK)
+    sc = og.build(h_over_dx=m.h_over_dx, case="CASE4", **TANK)
     res = _run(m, sc, 0.2)
     assert res.time[-1] == pytest.approx(0.2)
     assert res.rmse("wall", sc.theory["wall"]) < 400.0
@@ -87,7 +87,7 @@ def test_alpha_ds_095_stays_finite_but_churns():
 
 
 def test_amplifying_gravity_to_1_2_s_stays_bounded():
-    sc = og.build(model=M1, case="CASE1", dx=0.02, width=0.2)
+    sc = og.build(case="CASE1", dx=0.02, width=0.2)
     res = _run(M1, sc, 1.2)
     assert res.time[-1] == pytest.approx(1.2)
     assert res.rmse("wall", sc.theory["wall"]) < 180.0
@@ -95,7 +95,7 @@ def test_amplifying_gravity_to_1_2_s_stays_bounded():
 
 @pytest.mark.parametrize("model", [M1, M4], ids=["MODEL1", "MODEL4"])
 def test_float32_costs_under_10_percent(model):
-    sc = og.build(model=model, case="CASE3", **TANK)
+    sc = og.build(h_over_dx=model.h_over_dx, case="CASE3", **TANK)
     r64 = _run(model, sc, 0.2).rmse("wall", sc.theory["wall"])
     r32 = _run(model, sc, 0.2, dtype="float32").rmse("wall", sc.theory["wall"])
     assert abs(r32 - r64) <= 0.1 * r64, (r32, r64)
@@ -103,7 +103,7 @@ def test_float32_costs_under_10_percent(model):
 
 def test_out_of_range_extremes_are_refused():
     with pytest.raises(ValueError, match="jitter"):
-        og.build(model=M1, case="CASE4", jitter=0.5, **TANK)
+        og.build(case="CASE4", jitter=0.5, **TANK)
     with pytest.raises(ValueError, match="alpha_ds"):
         M3.replace(alpha_ds=1.0)
     with pytest.raises(ValueError, match="courant"):

@@ -32,7 +32,8 @@ N_STEPS = 50
 
 def small_tank(model=MODEL3, *, cg_tol=1e-12, **kw):
     kw.setdefault("layout", "jittered")  # the raw jitter: DS acts from the first steps
-    sc = og.build(model=model, case="CASE4", dx=0.01, width=0.2, depth=0.05, dt=5e-4, **kw)
+    sc = og.build(h_over_dx=model.h_over_dx, case="CASE4", dx=0.01, width=0.2, depth=0.05,
+                  dt=5e-4, **kw)
     return dataclasses.replace(sc, physics=dataclasses.replace(sc.physics, cg_tol=cg_tol))
 
 

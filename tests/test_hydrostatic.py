@@ -15,7 +15,7 @@ T_END = 0.15
 @pytest.fixture(scope="module", params=["float64", "float32"])
 def run(request):
     model = jisph.MODEL1
-    scene = hydrostatic.build(model=model, dx=0.01, width=0.3)
+    scene = hydrostatic.build(h_over_dx=model.h_over_dx, dx=0.01, width=0.3)
     sim = jisph.Simulation(scene, model, dtype=request.param)
     return scene, sim.run(T_END, progress=False, chunk_steps=100)
 
@@ -31,7 +31,7 @@ def test_pressure_matches_hydrostatics(run):
 def test_first_step_already_close():
     # from rest with p = 0, one PPE solve gives the bottom pressure to a few per cent
     model = jisph.MODEL1
-    scene = hydrostatic.build(model=model, dx=0.01, width=0.3)
+    scene = hydrostatic.build(h_over_dx=model.h_over_dx, dx=0.01, width=0.3)
     res = jisph.Simulation(scene, model).run(2e-3, progress=False, chunk_steps=4)
     assert abs(res.probes["bottom"][-1] - RHO_G_H) < 0.01 * RHO_G_H
 
@@ -61,7 +61,7 @@ def test_float32_close_to_float64():
     model = jisph.MODEL1
     out = {}
     for dtype in ("float64", "float32"):
-        scene = hydrostatic.build(model=model, dx=0.02, width=0.2)
+        scene = hydrostatic.build(h_over_dx=model.h_over_dx, dx=0.02, width=0.2)
         res = jisph.Simulation(scene, model, dtype=dtype).run(0.1, progress=False, chunk_steps=50)
         out[dtype] = res.probes["bottom"][-20:].mean()
     assert out["float32"] == pytest.approx(out["float64"], rel=1e-3)

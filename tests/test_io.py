@@ -27,7 +27,7 @@ T_END = 0.02  # 10 steps of dt_max ≈ 2 ms
 
 
 def _scene():
-    return hydrostatic.build(model=jisph.MODEL1, dx=0.02, width=0.2, depth=0.1)
+    return hydrostatic.build(dx=0.02, width=0.2, depth=0.1)
 
 
 @pytest.fixture(scope="module")
@@ -306,7 +306,7 @@ import jax
 jax.config.update("jax_enable_x64", True)
 import jisph
 from jisph.scenes import hydrostatic
-sc = hydrostatic.build(model=jisph.MODEL1, dx=0.02, width=0.2, depth=0.1)
+sc = hydrostatic.build(dx=0.02, width=0.2, depth=0.1)
 jisph.Simulation(sc, jisph.MODEL1).run(
     1.0, out={out!r}, progress=False, chunk_steps=2, snapshot_every=0.004)
 """

@@ -44,7 +44,7 @@ def test_with_values_takes_tracers_and_validated_checks_them():
 
 
 def test_a_run_checks_the_model_it_is_given():
-    sim = Simulation(hydrostatic.build(model=MODEL3, dx=0.05, width=0.3, depth=0.2), MODEL3)
+    sim = Simulation(hydrostatic.build(dx=0.05, width=0.3, depth=0.2), MODEL3)
     with pytest.raises(ValueError, match="1 - alpha_ds"):
         sim.run(0.01, model=MODEL3.with_values(alpha_ds=0.95), progress=False)
     with pytest.raises(ValueError, match="with other parameter values"):
@@ -52,7 +52,7 @@ def test_a_run_checks_the_model_it_is_given():
 
 
 def test_a_step_refuses_another_scheme():
-    sim = Simulation(hydrostatic.build(model=MODEL1, dx=0.05, width=0.3, depth=0.2), MODEL1)
+    sim = Simulation(hydrostatic.build(dx=0.05, width=0.3, depth=0.2), MODEL1)
     step = sim.make_step()
     with pytest.raises(ValueError, match="differs in more than its parameters"):
         jax.eval_shape(step, sim.initial_state(), sim.nbrs, MODEL4)

@@ -15,8 +15,8 @@ TANK = dict(dx=0.01, width=0.2)
 
 @pytest.fixture(scope="module")
 def layouts():
-    relaxed = og.build(model=jisph.MODEL1, case="CASE4", **TANK)
-    jittered = og.build(model=jisph.MODEL1, case="CASE4", layout="jittered", **TANK)
+    relaxed = og.build(case="CASE4", **TANK)
+    jittered = og.build(case="CASE4", layout="jittered", **TANK)
     return relaxed, jittered
 
 
@@ -73,8 +73,8 @@ def test_packed_interior_density_is_within_one_percent(layouts):
 
 def test_layout_choice_is_validated():
     with pytest.raises(ValueError, match="layout"):
-        og.build(model=jisph.MODEL1, case="CASE4", layout="random", **TANK)
-    regular = og.build(model=jisph.MODEL1, case="CASE3", **TANK)
+        og.build(case="CASE4", layout="random", **TANK)
+    regular = og.build(case="CASE3", **TANK)
     assert regular.config["layout"] == "regular" and "relaxation" not in regular.config
 
 
@@ -83,7 +83,7 @@ def test_ds_does_not_act_on_the_relaxed_start(layouts):
     the relaxed layout has none, so MODEL4's first step starts from rest."""
     relaxed, _ = layouts
     model = jisph.MODEL4
-    scene = og.build(model=model, case="CASE4", **TANK)
+    scene = og.build(h_over_dx=model.h_over_dx, case="CASE4", **TANK)
     sim = jisph.Simulation(scene, model)
     step = sim.make_step()
     _, _, info, _ = step(sim.initial_state(), sim.nbrs, model)

@@ -65,15 +65,15 @@ def test_scene_registered_and_built():
     # the body's cells: mass ρ_b × lattice-disc area, within the Gauss-circle error of πa²/2·ρ0
     assert scene.body.mass == pytest.approx(500.0 * math.pi * A * A, rel=0.05)
     # the scene's default tank is the one docs/method.md §9.3 asks for
-    full = floating_cylinder.build(model=jisph.MODEL1, dx=A / 4)
+    full = floating_cylinder.build(dx=A / 4)
     assert full.config["width"] >= 1.5 - 1e-9 and full.config["depth"] >= 0.4 - 1e-9
 
 
 def test_bad_input_names_the_parameter():
     with pytest.raises(ValueError, match="y0"):
-        floating_cylinder.build(model=jisph.MODEL1, dx=COARSE, y0=0.1)
+        floating_cylinder.build(dx=COARSE, y0=0.1)
     with pytest.raises(ValueError, match="width"):
-        floating_cylinder.build(model=jisph.MODEL1, dx=COARSE, width=0.2)
+        floating_cylinder.build(dx=COARSE, width=0.2)
     with pytest.raises(ValueError, match="mass"):
         rigid.BodySpec(mass=0.0, inertia=1.0, centre=(0.0, 0.0))
     with pytest.raises(ValueError, match="dof"):
@@ -179,14 +179,14 @@ def test_coupling_choice_force_over_passive(at_rest):
     y_passive = np.max(np.abs(passive.probes["heave"]))
     y_force = np.max(np.abs(at_rest[1].probes["heave"]))
     assert y_force < 1.5e-3 < y_passive
-    w = floating_cylinder.build(model=jisph.MODEL1, dx=FINE, coupling="passive", **TANK)
+    w = floating_cylinder.build(dx=FINE, coupling="passive", **TANK)
     assert w.body.coupling == "passive" and w.body.added_mass == 0.0
     n_force = build_scene("floating-cylinder", jisph.MODEL1, dx=FINE, **TANK).count(Kind.BODY)
     assert w.count(Kind.BODY) > n_force  # the passive disc is filled (a/8: 196 against 148)
 
 
 def _run_passive(dx, y0, dof, t_end):
-    scene = floating_cylinder.build(model=jisph.MODEL1, dx=dx, y0=y0, dof=dof,
+    scene = floating_cylinder.build(dx=dx, y0=y0, dof=dof,
                                     coupling="passive", **TANK)
     return scene, jisph.Simulation(scene, jisph.MODEL1).run(t_end, progress=False,
                                                              chunk_steps=100)

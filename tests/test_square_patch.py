@@ -27,7 +27,7 @@ def _first_step_pc(scene, model) -> float:
 
 
 def test_registered_and_builds_only_what_it_has():
-    scene = SCENES["square-patch"](model=MODEL4, l_over_dx=20)
+    scene = SCENES["square-patch"](l_over_dx=20)
     assert scene.name == "square-patch"
     assert scene.physics.gravity is None
     assert scene.physics.nu == 0.0
@@ -60,7 +60,7 @@ def test_initial_pressure_series_and_reference():
     ref = sp.reference()
     assert ref["t_omega"][0] == 0.0 and ref["t_omega"][-1] == pytest.approx(2.0)
     assert ref["p_c_Pa"][0] == pytest.approx(P0, abs=1e-3)
-    scene = sp.build(model=MODEL4, l_over_dx=20, initial_pressure="zero")
+    scene = sp.build(l_over_dx=20, initial_pressure="zero")
     assert np.all(scene.p == 0.0)
     th = scene.theory["center"]
     assert th(0.0) == pytest.approx(-147.342)
@@ -68,9 +68,9 @@ def test_initial_pressure_series_and_reference():
     assert np.isnan(th(2.5))
     assert sp.reference_tip_radius(2.0) == pytest.approx(1.5764)
     with pytest.raises(ValueError, match="placement"):
-        sp.build(model=MODEL4, l_over_dx=20, placement="edge")
+        sp.build(l_over_dx=20, placement="edge")
     with pytest.raises(ValueError, match="integer"):
-        sp.build(model=MODEL4, l_over_dx=20.5)
+        sp.build(l_over_dx=20.5)
 
 
 def test_first_step_center_pressure_and_placement():
@@ -80,9 +80,9 @@ def test_first_step_center_pressure_and_placement():
     2.8 %, at L/dx = 50), cell placement −141.5 Pa (4.0 % low). At h = 1.3 dx they read −145.7
     (1.1 % low) and −131.7 (10.6 % low); the surface placement stays the default.
     """
-    pc_surface = _first_step_pc(sp.build(model=MODEL4, l_over_dx=20), MODEL4)
+    pc_surface = _first_step_pc(sp.build(l_over_dx=20), MODEL4)
     assert pc_surface == pytest.approx(P0, rel=0.08)
-    cell = sp.build(model=MODEL4, l_over_dx=20, placement="cell")
+    cell = sp.build(l_over_dx=20, placement="cell")
     assert cell.n == 20 * 20
     pc_cell = _first_step_pc(cell, MODEL4)
     assert pc_cell == pytest.approx(P0, rel=0.08)
@@ -99,7 +99,7 @@ def test_no_nan_to_t_omega_1(name):
     reference); single samples carry ±20 Pa spikes. MODEL1–3 run clean but their p_c is not
     checked: without GC + DS it collapses or oscillates in the negative-pressure field."""
     model = PRESETS[name]
-    scene = sp.build(model=model, l_over_dx=20, t_omega_max=1.0)
+    scene = sp.build(h_over_dx=model.h_over_dx, l_over_dx=20, t_omega_max=1.0)
     sim = Simulation(scene, model)
     try:
         res = sim.run(1.0, progress=False, chunk_steps=50)

@@ -19,7 +19,7 @@ DEPTH = 0.1
 @pytest.fixture(scope="module")
 def tank():
     model = get_model("MODEL1")
-    scene = hydrostatic.build(model=model, width=0.2, depth=DEPTH, dx=0.01)
+    scene = hydrostatic.build(h_over_dx=model.h_over_dx, width=0.2, depth=DEPTH, dx=0.01)
     sim = Simulation(scene, model)
     p0 = sim.particles
     pr = ops.make_pairs(p0.r, sim.nbrs.idx, sim.h)
@@ -83,7 +83,7 @@ def test_divr_on_the_rows_and_at_the_contact_lines(tank):
 
     model = get_model("MODEL4")
     dx = fc.RADIUS / 10
-    scene = fc.build(model=model, dx=dx, width=0.3, depth=0.16)
+    scene = fc.build(h_over_dx=model.h_over_dx, dx=dx, width=0.3, depth=0.16)
     sim = Simulation(scene, model)
     p = sim.particles
     pr = ops.make_pairs(p.r, sim.nbrs.idx, sim.h)
@@ -97,6 +97,20 @@ def test_divr_on_the_rows_and_at_the_contact_lines(tank):
     assert rho[i] == pytest.approx(944.9, abs=0.5) and rho[i] < model.beta * 1000.0
     assert divr[i] == pytest.approx(1.735, abs=2e-3)
     assert model.surface_divr < divr[i] < 1.75
+
+    # surface_divr_body=1.75 flags that particle and changes no flag away from the hull
+    lay_b = sg.make_layout(scene.kind, scene.wall_of, scene.body)
+
+    def flags(**kw):
+        return np.asarray(sg.density_and_surface(pr, p.m, lay_b, beta=model.beta, rho0=1000.0,
+                                                 h=sim.h, surface_divr=model.surface_divr,
+                                                 **kw)[1])
+
+    preset, body = flags(), flags(surface_divr_body=1.75)
+    assert not preset[i] and body[i]
+    far = gap > 2 * sim.h + 2 * dx
+    assert np.array_equal(preset[far], body[far]) and preset[fl & far].any()
+    assert np.array_equal(flags(surface_divr_body=model.surface_divr), preset)
 
 
 def test_contact_line_walls_are_not_solved(tank):

@@ -30,7 +30,7 @@ QUIET = {"nu_num": 5e-3, "density_relaxation": 0.01}
 
 
 def _run(model, dtype, t_end):
-    scene = hydrostatic.build(model=model, dx=0.01, width=0.3)
+    scene = hydrostatic.build(h_over_dx=model.h_over_dx, dx=0.01, width=0.3)
     return scene, jisph.Simulation(scene, model, dtype=dtype).run(
         t_end, progress=False, chunk_steps=200
     )

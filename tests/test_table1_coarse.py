@@ -15,7 +15,7 @@ from jisph.scenes import oscillating_gravity as og
 @pytest.mark.parametrize(("name", "bound"), [("MODEL4", 10.0), ("MODEL1", 8.0)])
 def test_case3_wall_rmse(name, bound):
     model = jisph.PRESETS[name]
-    scene = og.build(model=model, case="CASE3", dx=0.01, width=0.3)
+    scene = og.build(h_over_dx=model.h_over_dx, case="CASE3", dx=0.01, width=0.3)
     res = jisph.Simulation(scene, model).run(0.5, progress=False, chunk_steps=100)
     assert res.time[-1] == pytest.approx(0.5)
     assert res.rmse("wall", scene.theory["wall"]) < bound

@@ -150,7 +150,7 @@ def test_ds_never_moves_walls_and_dummies():
 
 def test_ds_active_fraction_recorded_per_step():
     model = jisph.MODEL3
-    scene = hydrostatic.build(model=model, dx=0.02, width=0.2, jitter=0.3, seed=1)
+    scene = hydrostatic.build(h_over_dx=model.h_over_dx, dx=0.02, width=0.2, jitter=0.3, seed=1)
     res = jisph.Simulation(scene, model).run(0.01, progress=False, chunk_steps=5)
     frac = res.info["ds_active_fraction"]
     assert len(frac) == res.steps and frac[0] > 0 and np.all((frac >= 0) & (frac <= 1))

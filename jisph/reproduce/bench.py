@@ -30,9 +30,11 @@ FIELDS = ["scene", "model", "resolution", "dx", "n", "dtype", "t_sim", "status",
 def _scene(name: str, model, res: int, *, width: float):
     if name == "oscillating-gravity":
         dx = 0.1 / res  # H / res
-        return oscillating_gravity.build(model=model, case="CASE3", dx=dx, width=width), dx
+        return oscillating_gravity.build(h_over_dx=model.h_over_dx, case="CASE3", dx=dx,
+                                         width=width), dx
     if name == "square-patch":
-        return square_patch.build(model=model, l_over_dx=res, t_omega_max=2.0), 1.0 / res
+        return square_patch.build(h_over_dx=model.h_over_dx, courant=model.courant, l_over_dx=res,
+                                  t_omega_max=2.0), 1.0 / res
     raise ValueError(f"scene = {name!r} is not one of oscillating-gravity, square-patch")
 
 

@@ -52,8 +52,8 @@ def run_case(
     model = PRESETS[model_name]
     if overrides:
         model = model.replace(**overrides)
-    scene = oscillating_gravity.build(model=model, case=case, dx=dx, width=width, seed=seed,
-                                      layout=layout)
+    scene = oscillating_gravity.build(h_over_dx=model.h_over_dx, case=case, dx=dx, width=width,
+                                      seed=seed, layout=layout)
     sim = Simulation(scene, model, dtype=dtype)
     row = {
         "model": model_name,

@@ -29,14 +29,22 @@ def get_scene(name: str) -> Callable[..., Scene]:
     return SCENES[name]
 
 
-def build_scene(name: str, model, **options) -> Scene:
+def build_scene(name: str, model=None, **options) -> Scene:
     """Build a registered scene; options that are None are left at the scene's default, and an
-    option the scene does not take is an error naming it (used by the CLI subcommands)."""
+    option the scene does not take is an error naming it (used by the CLI subcommands).
+
+    With ``model`` (a :class:`jisph.Model`) the scene is made for it: its h_over_dx, and its
+    C_u where the scene's default time step uses one; an explicit option wins."""
     import inspect
 
     build = get_scene(name)
     params = inspect.signature(build).parameters
-    kwargs = {"model": model}
+    defaults = {}
+    if model is not None:
+        defaults["h_over_dx"] = model.h_over_dx
+        if "courant" in params:
+            defaults["courant"] = model.courant
+    kwargs = dict(defaults)
     for k, v in options.items():
         if v is None:
             continue
@@ -47,4 +55,4 @@ def build_scene(name: str, model, **options) -> Scene:
 
 
 __all__ = [
-    "build_scene","SCENES", "Scene", "SceneBuilder", "constant_gravity", "get_scene", "lattice"]
+    "build_scene", "SCENES", "Scene", "SceneBuilder", "constant_gravity", "get_scene", "lattice"]

@@ -16,13 +16,19 @@ from importlib import resources
 
 import numpy as np
 
-from jisph.model import Model
-from jisph.scenes.builder import DT_MAX_FACTOR, G, Scene, SceneBuilder, constant_gravity
+from jisph.scenes.builder import (
+    DEFAULT_H_OVER_DX,
+    DT_MAX_FACTOR,
+    G,
+    Scene,
+    SceneBuilder,
+    constant_gravity,
+)
 
 
 def build(
     *,
-    model: Model,
+    h_over_dx: float = DEFAULT_H_OVER_DX,
     a: float = 0.146,
     dx: float | None = None,
     g: float = G,
@@ -35,7 +41,11 @@ def build(
     0.05·dx/sqrt(2 g a) (the hydrostatic tank's cap for the column's depth 2a). headroom [m]:
     how far above the tank's walls (3a) the neighbour search reaches, default a + 2 dx; past
     T ≈ 3 the surge climbs the right wall and its spray can rise further, which stops a run as
-    a particle leaving the search box (at a/10, MODEL4, t = 0.50 s), so long runs want more."""
+    a particle leaving the search box (at a/10, MODEL4, t = 0.50 s), so long runs want more.
+
+    h_over_dx: the smoothing length over dx the layout is made for; give the model's
+    (``model.h_over_dx``): the Simulation refuses a scene made for another.
+    """
     if not a > 0:
         raise ValueError(f"a = {a} must be > 0 (metres)")
     dx = a / 40 if dx is None else dx
@@ -47,7 +57,7 @@ def build(
     if a < 8 * dx:
         raise ValueError(f"dx = {dx} is too coarse: the column width a = {a} needs >= 8 dx")
     width, height = 4 * a, 3 * a
-    b = SceneBuilder(dx=dx, h_over_dx=model.h_over_dx, name="dam-break")
+    b = SceneBuilder(dx=dx, h_over_dx=h_over_dx, name="dam-break")
     b.add_tank(width=width, height=height)
     b.add_fluid((dx, dx), (a + 1e-9 * dx, 2 * a + 1e-9 * dx))
     b.set_gravity(constant_gravity(g))

@@ -22,9 +22,9 @@ from importlib import resources
 
 import numpy as np
 
-from jisph.model import Model
 from jisph.rigid import BodySpec
 from jisph.scenes.builder import (
+    DEFAULT_H_OVER_DX,
     DT_MAX_FACTOR,
     G,
     Scene,
@@ -64,7 +64,7 @@ def disc_area(centre, radius: float, dx: float, *, x0: float, y0: float) -> floa
 
 def build(
     *,
-    model: Model,
+    h_over_dx: float = DEFAULT_H_OVER_DX,
     dx: float | None = None,
     width: float = 1.5,
     depth: float = 0.4,
@@ -87,6 +87,9 @@ def build(
     dt_max defaults to 0.05·dx/sqrt(g·depth), as in the hydrostatic tank.
     coupling: ``"force"`` (a moving wall, default) or ``"passive"`` (the body solved as fluid,
     then rigidified; its disc is filled and the added-mass filter defaults to 0), jisph.rigid.
+
+    h_over_dx: the smoothing length over dx the layout is made for; give the model's
+    (``model.h_over_dx``): the Simulation refuses a scene made for another.
     """
     dx = radius / 10 if dx is None else dx
     if not dx > 0:
@@ -108,7 +111,7 @@ def build(
     # whole lattice spacings, so the fluid reaches one dx from every wall and the water line is
     # a lattice row (otherwise a gap column at a wall is flagged as free surface and falls)
     width, depth = round(width / dx) * dx, round(depth / dx) * dx
-    b = SceneBuilder(dx=dx, h_over_dx=model.h_over_dx, name="floating-cylinder")
+    b = SceneBuilder(dx=dx, h_over_dx=h_over_dx, name="floating-cylinder")
     rho0 = b.rho0
     xc, y_eq = 0.5 * width, depth
     centre = (xc, y_eq + y0)

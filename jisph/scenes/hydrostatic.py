@@ -7,14 +7,20 @@ from __future__ import annotations
 
 import math
 
-from jisph.model import Model
-from jisph.scenes.builder import DT_MAX_FACTOR, G, Scene, SceneBuilder, constant_gravity
+from jisph.scenes.builder import (
+    DEFAULT_H_OVER_DX,
+    DT_MAX_FACTOR,
+    G,
+    Scene,
+    SceneBuilder,
+    constant_gravity,
+)
 from jisph.state import Kind
 
 
 def build(
     *,
-    model: Model,
+    h_over_dx: float = DEFAULT_H_OVER_DX,
     dx: float | None = None,
     width: float = 1.0,
     depth: float = 0.1,
@@ -31,6 +37,9 @@ def build(
     dt_max defaults to 0.05·dx/sqrt(g·depth) (0.25 ms at dx = 5 mm): with the hl Laplacian a
     larger step lets a period-2 pressure oscillation grow (measured: ±5 % at 0.5 ms, none at
     0.25 ms, at dx = 5 and 10 mm).
+
+    h_over_dx: the smoothing length over dx the layout is made for; give the model's
+    (``model.h_over_dx``): the Simulation refuses a scene made for another.
     """
     dx = depth / 20 if dx is None else dx
     if not dx > 0:
@@ -39,7 +48,7 @@ def build(
         raise ValueError(f"width = {width} and depth = {depth} must be > 0 (metres)")
     if depth < 4 * dx or width < 4 * dx:
         raise ValueError(f"dx = {dx} is too coarse: depth and width need at least 4 dx")
-    b = SceneBuilder(dx=dx, h_over_dx=model.h_over_dx, name="hydrostatic")
+    b = SceneBuilder(dx=dx, h_over_dx=h_over_dx, name="hydrostatic")
     b.add_tank(width=width, height=depth + 4 * dx)
     b.add_fluid((dx, dx), (width - dx, depth + 1e-9 * dx), jitter=jitter, seed=seed)
     b.set_gravity(constant_gravity(g))

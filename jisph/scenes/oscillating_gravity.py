@@ -13,8 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jisph.model import Model
-from jisph.scenes.builder import G, Scene, SceneBuilder
+from jisph.scenes.builder import DEFAULT_H_OVER_DX, G, Scene, SceneBuilder
 from jisph.state import Kind
 
 T_PERIOD = 0.04  # s
@@ -52,7 +51,7 @@ T_REVERSAL = math.log(1 / DELTA) * T_PERIOD / (PSI * math.pi)
 
 def build(
     *,
-    model: Model,
+    h_over_dx: float = DEFAULT_H_OVER_DX,
     case: str = "CASE3",
     dx: float = 0.005,
     width: float = 1.0,
@@ -72,6 +71,9 @@ def build(
     dt: fixed step [s], default T/160 = 0.25 ms (see hydrostatic.build on the step size).
     Probes: ``wall`` (the bottom-centre wall
     particle, theory at y = 0) and ``interp`` (kernel-interpolated at the bottom centre).
+
+    h_over_dx: the smoothing length over dx the layout is made for; give the model's
+    (``model.h_over_dx``): the Simulation refuses a scene made for another.
     """
     key = str(case).upper()
     if key not in CASES:
@@ -82,7 +84,7 @@ def build(
         raise ValueError(f"dx = {dx} must be > 0 (metres)")
     if depth < 4 * dx:
         raise ValueError(f"dx = {dx} is too coarse: depth needs at least 4 dx")
-    b = SceneBuilder(dx=dx, h_over_dx=model.h_over_dx, name="oscillating-gravity")
+    b = SceneBuilder(dx=dx, h_over_dx=h_over_dx, name="oscillating-gravity")
     b.add_tank(width=width, height=depth + 4 * dx)
     if layout not in LAYOUTS:
         raise ValueError(f"layout = {layout!r} is not one of {', '.join(LAYOUTS)}")

@@ -45,8 +45,7 @@ from importlib import resources
 
 import numpy as np
 
-from jisph.model import Model
-from jisph.scenes.builder import Scene, SceneBuilder
+from jisph.scenes.builder import DEFAULT_H_OVER_DX, Scene, SceneBuilder
 
 REFERENCE_FILE = "square_patch_center_pressure.csv"
 #: p_c(0) / (ρ ω² L²), the exact series value at the centre (docs/method.md §9.2).
@@ -130,7 +129,7 @@ def ballistic_tip_radius(t_omega: float, side: float = 1.0) -> float:
 
 def build(
     *,
-    model: Model,
+    h_over_dx: float = DEFAULT_H_OVER_DX,
     l_over_dx: float = 50,
     dx: float | None = None,
     side: float = 1.0,
@@ -143,8 +142,9 @@ def build(
     t_omega_max: float = 4.0,
     dt: float | None = None,
     dt_max: float | None = None,
+    courant: float = 0.1,
 ) -> Scene:
-    """The rotating square patch for ``model``.
+    """The rotating square patch.
 
     l_over_dx: resolution L/dx (ignored when dx [m] is given); side: L [m]; omega: ω [rad/s]
     (clockwise rotation for ω > 0); rho0 [kg/m³]. placement: ``"surface"`` or ``"cell"`` (see
@@ -156,9 +156,13 @@ def build(
     t_omega_max: the longest run (in tω) the neighbour box must hold: the domain is padded
     to a square of half-width 1.1 × the ballistic tip radius at t_omega_max plus 4 dx
     (3.3 L at the default 4). dt: fixed step [s]; dt_max: cap on the adaptive step [s],
-    default C_u dx / (ω L/√2) with the model's C_u (≤ 1 − α_ds when DS is on, docs/method.md §4),
+    default ``courant`` dx / (ω L/√2): give the model's C_u (≤ 1 − α_ds when DS is on,
+    docs/method.md §4),
     i.e.
     the adaptive step at t = 0; the adaptive step follows max|u| after that.
+
+    h_over_dx: the smoothing length over dx the layout is made for; give the model's
+    (``model.h_over_dx``): the Simulation refuses a scene made for another.
     """
     if placement not in PLACEMENTS:
         raise ValueError(f"placement = {placement!r} is not one of {', '.join(PLACEMENTS)}")
@@ -170,6 +174,8 @@ def build(
         raise ValueError(f"side = {side} must be > 0 (metres)")
     if not omega > 0:
         raise ValueError(f"omega = {omega} must be > 0 (rad/s)")
+    if not 0 < courant <= 1:
+        raise ValueError(f"courant = {courant} is outside the allowed range (0, 1]")
     if not t_omega_max > 0:
         raise ValueError(f"t_omega_max = {t_omega_max} must be > 0")
     if dx is None:
@@ -184,7 +190,7 @@ def build(
     if abs(n_side - round(n_side)) > 1e-6:
         raise ValueError(f"L/dx = {n_side:.6g} must be an integer so the lattice fits the square")
 
-    b = SceneBuilder(dx=dx, h_over_dx=model.h_over_dx, rho0=rho0, name="square-patch")
+    b = SceneBuilder(dx=dx, h_over_dx=h_over_dx, rho0=rho0, name="square-patch")
     half = 0.5 * side
     inner = half if placement == "surface" else half - 0.5 * dx
     tol = 1e-9 * dx
@@ -204,7 +210,7 @@ def build(
     if dt is not None:
         b.set_time_step(dt=dt)
     else:
-        b.set_time_step(dt_max=dt_max if dt_max is not None else model.courant * dx / u0)
+        b.set_time_step(dt_max=dt_max if dt_max is not None else courant * dx / u0)
     reach = 1.1 * ballistic_tip_radius(t_omega_max, side) + 4 * dx
     pad = max(reach - inner, 2 * dx)
     b.pad_domain(pad, pad, pad, pad)
