@@ -11,7 +11,20 @@ from pathlib import Path
 from jisph.cli import calibrate as calibrate_cli
 from jisph.cli import run as run_cli
 from jisph.model import PRESETS
+from jisph.reproduce import dam_break as dam_break_rp
+from jisph.reproduce import floating_cylinder as floating_cylinder_rp
+from jisph.reproduce import square_patch as square_patch_rp
 from jisph.scenes import SCENES
+
+#: ``jisph reproduce NAME`` for the scenes' reproductions: each module's add_arguments and run
+SCENE_REPRODUCTIONS = {
+    "square-patch": (square_patch_rp, "the rotating square patch against its reference "
+                     "p_c(t), docs/method.md §9.2"),
+    "floating-cylinder": (floating_cylinder_rp, "the floating cylinder's heave against linear "
+                          "theory, docs/method.md §9.3"),
+    "dam-break": (dam_break_rp, "the dam break's surge front against the experiments, "
+                  "docs/method.md §9.4"),
+}
 
 
 def _epilog() -> str:
@@ -45,7 +58,8 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument("--gif", action="store_true",
                     help="also write <run>.gif, an animation of the same frames")
     rp = sub.add_parser("reproduce", help="reproduce a result: table1 (the paper's Table 1, "
-                        "docs/method.md §9.1) or bench (speed against accuracy)")
+                        "docs/method.md §9.1), square-patch, floating-cylinder, dam-break, "
+                        "or bench (speed against accuracy)")
     what = rp.add_subparsers(dest="what", required=True)
     t1 = what.add_parser("table1", help="the paper's Table 1: MODEL1-4 x CASE1-4")
     t1.add_argument("--dx", type=float, default=0.005, help="spacing [m] (default 0.005)")
@@ -71,6 +85,8 @@ def _parser() -> argparse.ArgumentParser:
     bp.add_argument("--t-omega", type=float, default=1.0, help="patch window in tω (default 1)")
     bp.add_argument("--width", type=float, default=1.0, help="tank width [m] (default 1.0)")
     bp.add_argument("--out", default="out/bench", help="output directory")
+    for name, (module, text) in SCENE_REPRODUCTIONS.items():
+        module.add_arguments(what.add_parser(name, help=text))
     calibrate_cli.add_parser(sub)
     return p
 
@@ -108,6 +124,8 @@ def main(argv: list[str] | None = None) -> int:
                            scenes=tuple(args.scenes.split(",")), t_og=args.t_og,
                            t_omega=args.t_omega, width=args.width)
             return 0
+        if args.command == "reproduce" and args.what in SCENE_REPRODUCTIONS:
+            return SCENE_REPRODUCTIONS[args.what][0].run(args)
         if args.command == "calibrate":
             return calibrate_cli.run(args)
         if args.command == "plot":

@@ -1,0 +1,159 @@
+"""Dam break (docs/method.md §9.4): every model's surge front Z(T) against the experiments.
+
+A column a × 2a (a = 0.146 m) against the left wall of a dry 4a × 3a tank, run to T = 3
+(T = t sqrt(2g/a)). Writes into --out: dam_break.csv (per model: status, how far it got, the
+front's error against Martin & Moyce 1952 and Koshizuka & Oka 1996 at their points T ≤ the
+end, steps, runtime), front_<MODEL>.csv (T, Z), dam_break.png (Z(T) with the data), a
+particle snapshot per model at the end, and a manifest.
+
+    jisph reproduce dam-break --lod 40 --out docs/results/dam_break/a40   (~25 min)
+    jisph reproduce dam-break --lod 20 --out out/dam_break                (~4 min)
+
+(``python experiments/dam_break.py`` takes the same options.)
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from jisph.driver import Simulation, SimulationError
+from jisph.manifest import write_manifest
+from jisph.model import get_model, parse_overrides
+from jisph.neighbours import DomainError
+from jisph.scenes import dam_break as db
+from jisph.state import Kind
+
+COLUMNS = ("model", "status", "reached_T", "front_err_martin_moyce", "front_err_koshizuka_oka",
+           "Z_at_T2", "Z_at_T3", "steps", "wall_s", "n", "error")
+
+
+def front_error(t_dimless, z, source_t, source_z):
+    """Mean |Z − Z_exp|/Z_exp over the experimental points inside the run (NaN if none)."""
+    ok = (source_t <= t_dimless[-1]) & (source_t >= t_dimless[0])
+    if not np.any(ok):
+        return math.nan
+    zi = np.interp(source_t[ok], t_dimless, z)
+    return float(np.mean(np.abs(zi - source_z[ok]) / source_z[ok]))
+
+
+def run_model(name: str, lod: int, t_end: float, a: float, overrides: dict, out: Path) -> dict:
+    model = get_model(name, **overrides)
+    scene = db.build(h_over_dx=model.h_over_dx, a=a, dx=a / lod)
+    sim = Simulation(scene, model)
+    ts = db.time_scale(a)
+    row = {"model": name, "n": scene.n, "status": "ok", "error": ""}
+    t0 = time.perf_counter()
+    path = out / f"run_{name}.h5"
+    try:
+        res = sim.run(t_end * ts, out=path, progress=False, chunk_steps=100,
+                      snapshot_every=0.5 * ts)
+        t, front, r_end = res.time, res.probes["front"], np.asarray(res.state.particles.r)
+        row["steps"] = res.steps
+    except (SimulationError, DomainError) as exc:
+        from jisph.io import load
+
+        run = load(path)
+        t, front = run["probes"]["time"], run["probes"]["front"]
+        r_end = None
+        row.update(status="stopped", error=str(exc).splitlines()[0], steps=len(t))
+    row["wall_s"] = time.perf_counter() - t0
+    T = np.concatenate([[0.0], np.asarray(t) / ts])
+    Z = np.concatenate([[1.0], np.asarray(front) / a])
+    row["reached_T"] = float(T[-1])
+    data = db.front_data()
+    for src in ("martin_moyce", "koshizuka_oka"):
+        row[f"front_err_{src}"] = front_error(T, Z, *data[src])
+    for tt in (2.0, 3.0):
+        row[f"Z_at_T{tt:g}"] = float(np.interp(tt, T, Z)) if T[-1] >= tt - 0.01 else math.nan
+    with open(out / f"front_{name}.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["T", "Z"])
+        w.writerows(zip(T[::5].round(5), Z[::5].round(5), strict=True))
+    row["_series"] = (T, Z, r_end, scene.kind)
+    return row
+
+
+def figure(rows, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 1 + len(rows), figsize=(4.5 * (1 + len(rows)), 3.8))
+    ax = axes[0]
+    data = db.front_data()
+    ax.plot(*data["martin_moyce"], "ks", ms=4, label="Martin & Moyce 1952")
+    ax.plot(*data["koshizuka_oka"], "k^", ms=4, label="Koshizuka & Oka 1996")
+    for r in rows:
+        T, Z, *_ = r["_series"]
+        ax.plot(T, Z, lw=1, label=f"{r['model']}" + ("" if r["status"] == "ok" else " (stopped)"))
+    ax.set_xlim(0, max(r["reached_T"] for r in rows) + 0.2)
+    ax.set_ylim(1, 4.5)
+    ax.set_xlabel("T = t sqrt(2g/a)")
+    ax.set_ylabel("Z = x_front / a")
+    ax.legend(fontsize=7)
+    for ax, r in zip(axes[1:], rows, strict=True):
+        _, _, r_end, kind = r["_series"]
+        if r_end is not None:
+            fl = kind == Kind.FLUID
+            ax.scatter(r_end[fl, 0], r_end[fl, 1], s=0.5, c="tab:blue")
+            ax.scatter(r_end[~fl, 0], r_end[~fl, 1], s=0.5, c="0.5")
+        ax.set_aspect("equal")
+        ax.set_title(f"{r['model']} at T = {r['reached_T']:.2f}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``jisph reproduce dam-break``."""
+    p.add_argument("--models", default="MODEL1,MODEL2,MODEL3,MODEL4")
+    p.add_argument("--lod", type=int, default=40, help="a/dx (default 40: 3 200 fluid particles)")
+    p.add_argument("--T", type=float, default=3.0, help="end, T = t sqrt(2g/a) (default 3)")
+    p.add_argument("--a", type=float, default=0.146, help="column width [m]")
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="override a field of every model (repeatable), as for run")
+    p.add_argument("--out", default="out/dam_break", help="output directory")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the models, write the CSVs, the figure and the manifest into ``args.out``."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    overrides = parse_overrides(args.set)
+    t0 = time.perf_counter()
+    rows = []
+    for name in args.models.split(","):
+        r = run_model(name, args.lod, args.T, args.a, overrides, out)
+        print(f"{name}: {r['status']} to T = {r['reached_T']:.2f}, front error "
+              f"{100 * r['front_err_martin_moyce']:.1f} % (Martin & Moyce), "
+              f"{100 * r['front_err_koshizuka_oka']:.1f} % (Koshizuka & Oka), "
+              f"{r['wall_s']:.0f} s {r['error']}", flush=True)
+        rows.append(r)
+    with open(out / "dam_break.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: r.get(k, "") for k in COLUMNS})
+    figure(rows, out / "dam_break.png")
+    for r in rows:
+        (out / f"run_{r['model']}.h5").unlink(missing_ok=True)
+        (out / f"run_{r['model']}.xdmf").unlink(missing_ok=True)
+    write_manifest(out, lod=args.lod, T_end=args.T, a=args.a, overrides=overrides,
+                   runtime_s=round(time.perf_counter() - t0, 1), dtype="float64")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_arguments(p)
+    return run(p.parse_args(argv))

@@ -1,0 +1,164 @@
+"""Floating-cylinder heave decay (docs/method.md §9.3): the 4 models against linear theory.
+
+Full mode: tank 1.5 m × 0.4 m, dx = a/10 (20 particles across the diameter), t_end = 2.5 s.
+--quick: the same tank at dx = a/4 (8 across), t_end = 1.2 s (three extrema), ~6 min on 2 CPU
+cores. The tank matters: in a 0.6 m tank the water the sinking body displaces raises the level
+by ~2aΔ/W ≈ 6 mm within ~0.3 s (long waves at sqrt(g D)), and the first trough came out at
+−6.9 mm instead of −11.2 mm (1.5 m, same dx, MODEL1).
+Writes <out>/floating_cylinder.csv (model, period_err_rel, extremum1..3_err_rel),
+<out>/floating_cylinder.png (y(t) against the reference) and <out>/heave_<MODEL>.npz; prints
+the runtime. A run that stops keeps its curve up to the stop and is scored on the extrema it
+reached.
+    jisph reproduce floating-cylinder --quick --out out/floating
+--equilibrium: instead, the body released at rest at the equilibrium (y0 = 0) to t_end
+(default 2 s): max |y| overall and per 0.25 s window, and the max fluid speed per window (the
+docs/method.md §9.3 drift criterion, < 1 mm over 2 s).
+(``python experiments/floating_cylinder.py`` takes the same options.)
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import time
+from pathlib import Path
+
+import numpy as np
+
+from jisph.driver import Simulation, SimulationError
+from jisph.model import get_model, parse_overrides
+from jisph.observers import Observer
+from jisph.scenes import floating_cylinder as fc
+
+COLUMNS = ("model", "period_err_rel", "extremum1_err_rel", "extremum2_err_rel",
+           "extremum3_err_rel")
+
+
+class _Heave(Observer):
+    """The heave probe and the max fluid speed over the accepted steps, kept when a run stops
+    (the driver hands a chunk's good steps to observers before it raises)."""
+
+    def __init__(self, index: int) -> None:
+        self.index, self.t, self.y, self.sp = index, [], [], []
+
+    def steps(self, t, probes, info):
+        if len(t):
+            self.t.append(np.asarray(t))
+            self.y.append(np.asarray(probes)[:, self.index])
+            self.sp.append(np.asarray(info["max_speed"]))
+
+    def series(self):
+        if not self.t:
+            return np.zeros(0), np.zeros(0), np.zeros(0)
+        return np.concatenate(self.t), np.concatenate(self.y), np.concatenate(self.sp)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``jisph reproduce floating-cylinder``."""
+    p.add_argument("--quick", action="store_true", help="coarse (a/4), 1.2 s")
+    p.add_argument("--dx", type=float, default=None, help="spacing [m] (default a/10; quick a/4)")
+    p.add_argument("--t-end", type=float, default=None, help="end [s] (default 2.5; quick 1.2)")
+    p.add_argument("--width", type=float, default=None, help="tank width [m] (default 1.5)")
+    p.add_argument("--depth", type=float, default=None, help="water depth [m] (default 0.4)")
+    p.add_argument("--models", default="MODEL1,MODEL2,MODEL3,MODEL4")
+    p.add_argument("--equilibrium", action="store_true", help="y0 = 0 drift run (default 2 s)")
+    p.add_argument("--dtype", default="float64", choices=["float32", "float64"])
+    p.add_argument("--coupling", default="force", choices=["force", "passive"],
+                   help="rigid-body coupling (jisph.rigid), default force")
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="override a field of every model (repeatable), e.g. --set nu_num=4e-3")
+    p.add_argument("--out", default="out/floating", help="output directory")
+
+
+def run(a: argparse.Namespace) -> int:
+    """Run the models, write the CSV, the heave curves and the figure into ``a.out``."""
+    import jax
+
+    if a.dtype == "float64":
+        jax.config.update("jax_enable_x64", True)
+    dx = a.dx if a.dx is not None else fc.RADIUS / (4 if a.quick else 10)
+    t_end = a.t_end if a.t_end is not None else (
+        2.0 if a.equilibrium else 1.2 if a.quick else 2.5
+    )
+    width = a.width if a.width is not None else 1.5
+    depth = a.depth if a.depth is not None else 0.4
+    if not 2 * fc.RADIUS / dx >= (8 if a.quick else 20) - 1e-9:
+        print(f"note: {2 * fc.RADIUS / dx:.1f} particles across the diameter")
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows, curves = [], {}
+    t_all = time.perf_counter()
+    for name in [m.strip() for m in a.models.split(",") if m.strip()]:
+        model = get_model(name, **parse_overrides(a.set))
+        scene = fc.build(h_over_dx=model.h_over_dx, dx=dx, width=width, depth=depth,
+                         y0=0.0 if a.equilibrium else fc.Y0, coupling=a.coupling)
+        sim = Simulation(scene, model, dtype=a.dtype)
+        t0 = time.perf_counter()
+        heave = _Heave([p_.name for p_ in scene.probes].index("heave"))
+        stopped = None
+        try:
+            sim.run(t_end, progress=False, chunk_steps=200, observers=[heave])
+        except (SimulationError, RuntimeError) as exc:  # a blow-up is a result too
+            stopped = str(exc)
+            print(f"{name}: stopped: {exc}")
+        wall = time.perf_counter() - t0
+        t, y, sp = heave.series()
+        if not len(t):
+            rows.append({"model": name, **{c: float("nan") for c in COLUMNS[1:]}})
+            continue
+        curves[name] = (t, y)
+        if a.equilibrium:
+            win = [(s_, (t > s_) & (t <= s_ + 0.25)) for s_ in np.arange(0.0, t_end, 0.25)]
+            print(f"{name}: equilibrium drift max |y| = {np.abs(y).max() * 1e3:.2f} mm over "
+                  f"{t_end} s ({wall:.0f} s wall); per 0.25 s window max |y| [mm]: "
+                  + " ".join(f"{np.abs(y[m]).max() * 1e3:.2f}" for _, m in win if m.any())
+                  + "; max fluid speed [m/s]: "
+                  + " ".join(f"{sp[m].max():.3f}" for _, m in win if m.any()))
+            continue
+        np.savez(out / f"heave_{name}.npz", t=t, y=y, max_speed=sp)
+        err = fc.heave_errors(t, y)  # only the extrema inside the window reached
+        rows.append({"model": name, **err})
+        ext = fc.extrema(t, y)
+        print(f"{name}: {scene.summary()}; {len(t)} steps to t = {t[-1]:.3f} s in {wall:.0f} s"
+              + (" (stopped)" if stopped else "") + "; extrema "
+              + ", ".join(f"{y_ * 1e3:+.1f} mm @ {t_:.3f} s" for t_, y_ in ext)
+              + "; " + ", ".join(f"{k} {v:+.3f}" for k, v in err.items())
+              + f"; max fluid speed {sp.max():.3f} m/s", flush=True)
+    if a.equilibrium:
+        _plot(curves, out / "floating_cylinder_equilibrium.png", f"y0 = 0, dx = {dx * 1e3:.2f} mm")
+        print(f"runtime {time.perf_counter() - t_all:.0f} s")
+        return 0
+    with open(out / "floating_cylinder.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=COLUMNS)
+        w.writeheader()
+        w.writerows(rows)
+    _plot(curves, out / "floating_cylinder.png", f"dx = {dx * 1e3:.2f} mm, {width} × {depth} m")
+    print(f"runtime {time.perf_counter() - t_all:.0f} s; wrote {out}/floating_cylinder.csv/png")
+    return 0
+
+
+def _plot(curves: dict, path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ref = fc.reference()
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.plot(ref["t_s"], ref["y_m"] * 1e3, "k-", lw=2, label="linear theory (reference)")
+    for name, (t, y) in curves.items():
+        ax.plot(t, y * 1e3, lw=1, label=name)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("heave y [mm]")
+    ax.set_title(f"Floating cylinder heave, {title}")
+    ax.axhline(0.0, color="0.7", lw=0.5)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_arguments(p)
+    return run(p.parse_args(argv))
