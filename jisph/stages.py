@@ -128,9 +128,9 @@ def predictor(pr_n: Pairs, p: Particles, rho_n: Array, g: Array, dt, *, nu: floa
 
 def density_and_surface(pr: Pairs, m: Array, lay: Layout, *, beta, rho0: float, h: float,
                         surface_divr: float | None, surface_divr_body: float | None = None):
-    """(ρ*, surface): the summation density at r* and the free-surface flag, ρ* < βρ0 and,
-    with ``surface_divr``, ∇·r < surface_divr for solved particles (``surface_divr_body`` for
-    those with a body particle in their support) (docs/method.md §6.1)."""
+    """(ρ*, surface): the summation density at r* and the free-surface flag, ρ* < βρ0 and ∇·r
+    below surface_divr (surface_divr_body beside a body) for solved particles
+    (docs/method.md §6.1)."""
     rho_s = ops.summation_density(pr, m, h)
     surface = ppe.free_surface(rho_s, lay.kind, beta, rho0)
     if surface_divr is not None:
@@ -139,9 +139,9 @@ def density_and_surface(pr: Pairs, m: Array, lay: Layout, *, beta, rho0: float, 
         # alone: their dummies fill ∇·r.
         divr = ops.position_divergence(pr, m, rho0)
         limit = surface_divr
-        if lay.has_body and surface_divr_body is not None:
-            at_body = jnp.any(ops.gather(lay.body, pr.j) & pr.valid, axis=1)
-            limit = jnp.where(at_body, surface_divr_body, surface_divr)
+        if lay.has_body and surface_divr_body is not None:  # a hull fills more of the support
+            limit = jnp.where(jnp.any(ops.gather(lay.body, pr.j) & pr.valid, axis=1),
+                              surface_divr_body, surface_divr)
         surface = surface & ((divr < limit) | ~lay.solved)
     if lay.has_body:  # the body's inner layers are dummies, never surface particles
         surface = surface & lay.in_ppe
@@ -381,23 +381,8 @@ def place_body(r: Array, u: Array, body_state, lay: Layout):
 
 
 __all__ = [
-    "Correction",
-    "Layout",
-    "WallContinuation",
-    "body_stage",
-    "continue_pressure",
-    "corrector",
-    "density_and_surface",
-    "dummy_offsets",
-    "ecs_ingredients",
-    "lumped_pair_weights",
-    "make_layout",
-    "mirror_diagonal",
-    "place_body",
-    "ppe_source",
-    "ppe_system",
-    "ppe_unknowns",
-    "predictor",
-    "pressure_gradient",
-    "wall_continuation",
+    "Correction", "Layout", "WallContinuation", "body_stage", "continue_pressure", "corrector",
+    "density_and_surface", "dummy_offsets", "ecs_ingredients", "lumped_pair_weights",
+    "make_layout", "mirror_diagonal", "place_body", "ppe_source", "ppe_system", "ppe_unknowns",
+    "predictor", "pressure_gradient", "wall_continuation",
 ]
