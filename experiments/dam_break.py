@@ -1,9 +1,9 @@
-"""``jisph reproduce dam-break`` as a script: the same options (``--help``); the reproduction
-itself is :mod:`jisph.reproduce.dam_break`."""
+"""``jisph reproduce dam-break`` as a script, with the same options (``--help``); the
+reproduction itself is :func:`jisph.reproduce.dam_break.reproduce`."""
 
 import sys
 
-from jisph.reproduce.dam_break import main
+from jisph.cli.reproduce import main
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main("dam-break"))

@@ -1,9 +1,9 @@
-"""``jisph reproduce floating-cylinder`` as a script: the same options (``--help``); the
-reproduction itself is :mod:`jisph.reproduce.floating_cylinder`."""
+"""``jisph reproduce floating-cylinder`` as a script, with the same options (``--help``); the
+reproduction itself is :func:`jisph.reproduce.floating_cylinder.reproduce`."""
 
 import sys
 
-from jisph.reproduce.floating_cylinder import main
+from jisph.cli.reproduce import main
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main("floating-cylinder"))

@@ -1,9 +1,9 @@
-"""``jisph reproduce square-patch`` as a script: the same options (``--help``); the reproduction
-itself is :mod:`jisph.reproduce.square_patch`."""
+"""``jisph reproduce square-patch`` as a script, with the same options (``--help``); the
+reproduction itself is :func:`jisph.reproduce.square_patch.reproduce`."""
 
 import sys
 
-from jisph.reproduce.square_patch import main
+from jisph.cli.reproduce import main
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main("square-patch"))

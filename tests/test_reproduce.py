@@ -52,3 +52,15 @@ def test_bad_options_are_named(capsys):
     assert main(["reproduce", "floating-cylinder", "--dx", "0.0381", "--depth", "0.2",
                  "--models", "MODEL1", "--t-end", "0.01"]) == 2
     assert "depth" in capsys.readouterr().err
+
+
+def test_the_experiment_scripts_are_the_cli():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).parents[1] / "experiments" / "dam_break.py"
+    out = subprocess.run([sys.executable, str(script), "--help"], capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0 and "jisph reproduce dam-break" in out.stdout
+    assert "--lod" in out.stdout

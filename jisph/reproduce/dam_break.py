@@ -9,22 +9,22 @@ particle snapshot per model at the end, and a manifest.
     jisph reproduce dam-break --lod 40 --out docs/results/dam_break/a40   (~25 min)
     jisph reproduce dam-break --lod 20 --out out/dam_break                (~4 min)
 
-(``python experiments/dam_break.py`` takes the same options.)
+(``python experiments/dam_break.py`` takes the same options; in Python: :func:`reproduce`.)
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
 import math
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from jisph.driver import Simulation, SimulationError
 from jisph.manifest import write_manifest
-from jisph.model import get_model, parse_overrides
+from jisph.model import PRESETS, get_model
 from jisph.neighbours import DomainError
 from jisph.scenes import dam_break as db
 from jisph.state import Kind
@@ -111,29 +111,24 @@ def figure(rows, path: Path) -> None:
     plt.close(fig)
 
 
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The options of ``jisph reproduce dam-break``."""
-    p.add_argument("--models", default="MODEL1,MODEL2,MODEL3,MODEL4")
-    p.add_argument("--lod", type=int, default=40, help="a/dx (default 40: 3 200 fluid particles)")
-    p.add_argument("--T", type=float, default=3.0, help="end, T = t sqrt(2g/a) (default 3)")
-    p.add_argument("--a", type=float, default=0.146, help="column width [m]")
-    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                   help="override a field of every model (repeatable), as for run")
-    p.add_argument("--out", default="out/dam_break", help="output directory")
-
-
-def run(args: argparse.Namespace) -> int:
-    """Run the models, write the CSVs, the figure and the manifest into ``args.out``."""
+def reproduce(out: str | Path, *, models: Sequence[str] = tuple(PRESETS), lod: int = 40,
+              T: float = 3.0, a: float = 0.146, overrides: dict | None = None) -> list[dict]:
+    """Run ``models`` (float64) at dx = a/lod to T, write the CSVs, the figure and the manifest
+    into ``out``; returns the rows of dam_break.csv."""
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    out = Path(args.out)
+    if lod < 4:
+        raise ValueError(f"lod = {lod} must be >= 4 (a/dx)")
+    if not T > 0:
+        raise ValueError(f"T = {T} must be > 0")
+    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    overrides = parse_overrides(args.set)
+    overrides = dict(overrides or {})
     t0 = time.perf_counter()
     rows = []
-    for name in args.models.split(","):
-        r = run_model(name, args.lod, args.T, args.a, overrides, out)
+    for name in models:
+        r = run_model(name, lod, T, a, overrides, out)
         print(f"{name}: {r['status']} to T = {r['reached_T']:.2f}, front error "
               f"{100 * r['front_err_martin_moyce']:.1f} % (Martin & Moyce), "
               f"{100 * r['front_err_koshizuka_oka']:.1f} % (Koshizuka & Oka), "
@@ -148,12 +143,7 @@ def run(args: argparse.Namespace) -> int:
     for r in rows:
         (out / f"run_{r['model']}.h5").unlink(missing_ok=True)
         (out / f"run_{r['model']}.xdmf").unlink(missing_ok=True)
-    write_manifest(out, lod=args.lod, T_end=args.T, a=args.a, overrides=overrides,
+    write_manifest(out, lod=lod, T_end=T, a=a, overrides=overrides,
                    runtime_s=round(time.perf_counter() - t0, 1), dtype="float64")
-    return 0
+    return [{k: r.get(k, "") for k in COLUMNS} for r in rows]
 
-
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    add_arguments(p)
-    return run(p.parse_args(argv))

@@ -13,20 +13,21 @@ reached.
 --equilibrium: instead, the body released at rest at the equilibrium (y0 = 0) to t_end
 (default 2 s): max |y| overall and per 0.25 s window, and the max fluid speed per window (the
 docs/method.md §9.3 drift criterion, < 1 mm over 2 s).
-(``python experiments/floating_cylinder.py`` takes the same options.)
+(``python experiments/floating_cylinder.py`` takes the same options; in Python:
+:func:`reproduce`.)
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from jisph.driver import Simulation, SimulationError
-from jisph.model import get_model, parse_overrides
+from jisph.model import PRESETS, get_model
 from jisph.observers import Observer
 from jisph.scenes import floating_cylinder as fc
 
@@ -53,46 +54,32 @@ class _Heave(Observer):
         return np.concatenate(self.t), np.concatenate(self.y), np.concatenate(self.sp)
 
 
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The options of ``jisph reproduce floating-cylinder``."""
-    p.add_argument("--quick", action="store_true", help="coarse (a/4), 1.2 s")
-    p.add_argument("--dx", type=float, default=None, help="spacing [m] (default a/10; quick a/4)")
-    p.add_argument("--t-end", type=float, default=None, help="end [s] (default 2.5; quick 1.2)")
-    p.add_argument("--width", type=float, default=None, help="tank width [m] (default 1.5)")
-    p.add_argument("--depth", type=float, default=None, help="water depth [m] (default 0.4)")
-    p.add_argument("--models", default="MODEL1,MODEL2,MODEL3,MODEL4")
-    p.add_argument("--equilibrium", action="store_true", help="y0 = 0 drift run (default 2 s)")
-    p.add_argument("--dtype", default="float64", choices=["float32", "float64"])
-    p.add_argument("--coupling", default="force", choices=["force", "passive"],
-                   help="rigid-body coupling (jisph.rigid), default force")
-    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                   help="override a field of every model (repeatable), e.g. --set nu_num=4e-3")
-    p.add_argument("--out", default="out/floating", help="output directory")
-
-
-def run(a: argparse.Namespace) -> int:
-    """Run the models, write the CSV, the heave curves and the figure into ``a.out``."""
+def reproduce(out: str | Path, *, models: Sequence[str] = tuple(PRESETS), quick: bool = False,
+              dx: float | None = None, t_end: float | None = None, width: float = 1.5,
+              depth: float = 0.4, equilibrium: bool = False, dtype: str = "float64",
+              coupling: str = "force", overrides: dict | None = None) -> list[dict]:
+    """Release the cylinder for every model and score its heave against linear theory (or,
+    with ``equilibrium``, release it at rest and report its drift); writes into ``out``.
+    dx [m] defaults to a/10 (quick: a/4), t_end [s] to 2.5 (quick 1.2, equilibrium 2); returns
+    the rows of floating_cylinder.csv."""
     import jax
 
-    if a.dtype == "float64":
+    if dtype == "float64":
         jax.config.update("jax_enable_x64", True)
-    dx = a.dx if a.dx is not None else fc.RADIUS / (4 if a.quick else 10)
-    t_end = a.t_end if a.t_end is not None else (
-        2.0 if a.equilibrium else 1.2 if a.quick else 2.5
-    )
-    width = a.width if a.width is not None else 1.5
-    depth = a.depth if a.depth is not None else 0.4
-    if not 2 * fc.RADIUS / dx >= (8 if a.quick else 20) - 1e-9:
+    overrides = dict(overrides or {})
+    dx = dx if dx is not None else fc.RADIUS / (4 if quick else 10)
+    t_end = t_end if t_end is not None else (2.0 if equilibrium else 1.2 if quick else 2.5)
+    if not 2 * fc.RADIUS / dx >= (8 if quick else 20) - 1e-9:
         print(f"note: {2 * fc.RADIUS / dx:.1f} particles across the diameter")
-    out = Path(a.out)
+    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows, curves = [], {}
     t_all = time.perf_counter()
-    for name in [m.strip() for m in a.models.split(",") if m.strip()]:
-        model = get_model(name, **parse_overrides(a.set))
+    for name in models:
+        model = get_model(name, **overrides)
         scene = fc.build(h_over_dx=model.h_over_dx, dx=dx, width=width, depth=depth,
-                         y0=0.0 if a.equilibrium else fc.Y0, coupling=a.coupling)
-        sim = Simulation(scene, model, dtype=a.dtype)
+                         y0=0.0 if equilibrium else fc.Y0, coupling=coupling)
+        sim = Simulation(scene, model, dtype=dtype)
         t0 = time.perf_counter()
         heave = _Heave([p_.name for p_ in scene.probes].index("heave"))
         stopped = None
@@ -107,7 +94,7 @@ def run(a: argparse.Namespace) -> int:
             rows.append({"model": name, **{c: float("nan") for c in COLUMNS[1:]}})
             continue
         curves[name] = (t, y)
-        if a.equilibrium:
+        if equilibrium:
             win = [(s_, (t > s_) & (t <= s_ + 0.25)) for s_ in np.arange(0.0, t_end, 0.25)]
             print(f"{name}: equilibrium drift max |y| = {np.abs(y).max() * 1e3:.2f} mm over "
                   f"{t_end} s ({wall:.0f} s wall); per 0.25 s window max |y| [mm]: "
@@ -124,17 +111,17 @@ def run(a: argparse.Namespace) -> int:
               + ", ".join(f"{y_ * 1e3:+.1f} mm @ {t_:.3f} s" for t_, y_ in ext)
               + "; " + ", ".join(f"{k} {v:+.3f}" for k, v in err.items())
               + f"; max fluid speed {sp.max():.3f} m/s", flush=True)
-    if a.equilibrium:
+    if equilibrium:
         _plot(curves, out / "floating_cylinder_equilibrium.png", f"y0 = 0, dx = {dx * 1e3:.2f} mm")
         print(f"runtime {time.perf_counter() - t_all:.0f} s")
-        return 0
+        return rows
     with open(out / "floating_cylinder.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=COLUMNS)
         w.writeheader()
         w.writerows(rows)
     _plot(curves, out / "floating_cylinder.png", f"dx = {dx * 1e3:.2f} mm, {width} × {depth} m")
     print(f"runtime {time.perf_counter() - t_all:.0f} s; wrote {out}/floating_cylinder.csv/png")
-    return 0
+    return rows
 
 
 def _plot(curves: dict, path: Path, title: str) -> None:
@@ -157,8 +144,3 @@ def _plot(curves: dict, path: Path, title: str) -> None:
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
-
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    add_arguments(p)
-    return run(p.parse_args(argv))

@@ -17,7 +17,7 @@ Usage::
     jisph reproduce square-patch --quick     # L/dx = 20, tω = 0.5, MODEL1 + MODEL4: ~30 s
     jisph reproduce square-patch             # L/dx = 50 and 100, tω = 4, all models
 
-(``python experiments/square_patch.py`` takes the same options.)
+(``python experiments/square_patch.py`` takes the same options; in Python: :func:`reproduce`.)
 
 Measured on a 2-core CPU, float64 (commit 59833f6): ``--resolutions 50`` takes ~130 s
 (2 601 particles; MODEL4 ~1 900–2 200 steps to tω = 4 in ~60 s, the other three stop at their
@@ -30,11 +30,11 @@ reported as "time step collapsed" instead of grinding on (MODEL2 took 630 s with
 
 from __future__ import annotations
 
-import argparse
 import csv
 import math
 import time
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
 
 import jax
@@ -281,45 +281,34 @@ def write_tables(results: list[dict], out: Path) -> None:
                         f"{ds:.4f}"] + tips + [r["failure"] or ""])
 
 
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The options of ``jisph reproduce square-patch``."""
-    p.add_argument("--out", default="out/square_patch", help="output directory")
-    p.add_argument("--quick", action="store_true",
-                   help="smoke test: L/dx = 20, tω = 0.5, MODEL1 and MODEL4")
-    p.add_argument("--models", default=None, help="comma-separated presets (default all four)")
-    p.add_argument("--resolutions", default=None, help="comma-separated L/dx (default 50,100)")
-    p.add_argument("--t-omega", type=float, default=2.0, help="accuracy window tω (default 2)")
-    p.add_argument("--t-omega-end", type=float, default=4.0,
-                   help="run length tω for the stability check (default 4)")
-    p.add_argument("--dtype", default="float64", choices=["float32", "float64"])
-    p.add_argument("--set", "--override", dest="set", action="append", default=[],
-                   metavar="FIELD=VALUE",
-                   help="override a field of every model (repeatable), as for run")
-
-
-def run(args: argparse.Namespace) -> int:
-    """Run the models, write the tables and figures into ``args.out``."""
-    if args.dtype == "float64":
+def reproduce(out: str | Path, *, models: Sequence[str] | None = None,
+              resolutions: Sequence[int] | None = None, quick: bool = False,
+              t_omega: float = 2.0, t_omega_end: float = 4.0, dtype: str = "float64",
+              overrides: dict | None = None) -> list[dict]:
+    """Run every model at every L/dx (default all four at 50 and 100; quick: MODEL1 and MODEL4
+    at 20 to tω = 0.5) to t_omega_end, scored over tω ≤ t_omega; writes the tables and figures
+    into ``out`` and returns the results."""
+    if dtype == "float64":
         jax.config.update("jax_enable_x64", True)
-    from jisph.model import PRESETS, get_model, parse_overrides
+    from jisph.model import PRESETS, get_model
 
-    if args.quick:
-        models = (args.models or "MODEL1,MODEL4").split(",")
-        lods = [int(v) for v in (args.resolutions or "20").split(",")]
+    if quick:
+        models = list(models or ("MODEL1", "MODEL4"))
+        lods = [int(v) for v in (resolutions or (20,))]
         t_acc = t_end = 0.5
     else:
-        models = (args.models or ",".join(PRESETS)).split(",")
-        lods = [int(v) for v in (args.resolutions or "50,100").split(",")]
-        t_acc, t_end = args.t_omega, max(args.t_omega_end, args.t_omega)
-    overrides = parse_overrides(args.set)
-    out = Path(args.out)
+        models = list(models or PRESETS)
+        lods = [int(v) for v in (resolutions or (50, 100))]
+        t_acc, t_end = t_omega, max(t_omega_end, t_omega)
+    overrides = dict(overrides or {})
+    out = Path(out)
     (out / "runs").mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     results = []
     for lod in lods:
         for name in models:
             model = get_model(name.strip(), **overrides)
-            r = run_one(model, lod, t_end, t_acc, out, dtype=args.dtype)
+            r = run_one(model, lod, t_end, t_acc, out, dtype=dtype)
             results.append(r)
             tips = ", ".join(f"{tw:g}: {a:.3f}/{b:.3f}" for tw, (a, b) in r["tips"].items())
             status = "ok" if r["failure"] is None else f"FAILED: {r['failure']}"
@@ -336,11 +325,6 @@ def run(args: argparse.Namespace) -> int:
         plot_snapshots(results, lod, out / f"square_patch_snapshots_L{lod}.png")
     total = time.perf_counter() - t_start
     print(f"wrote {out / 'square_patch.csv'}, {out / 'square_patch_details.csv'} and plots; "
-          f"total runtime {total:.1f} s ({args.dtype}, {jax.devices()[0].platform})")
-    return 0
+          f"total runtime {total:.1f} s ({dtype}, {jax.devices()[0].platform})")
+    return results
 
-
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    add_arguments(p)
-    return run(p.parse_args(argv))
