@@ -1,5 +1,6 @@
 """Differentiable rollouts: ``lax.scan`` with rematerialisation, probe losses, FD checks
-(docs/method.md §10).
+(docs/method.md §10). Scenes made for a loss (moved, or with a probe on every particle):
+:mod:`jisph.scenes.edit`.
 
 A rollout scans the pure step of :func:`jisph.step.make_step` over a fixed number of steps.
 Reverse-mode AD through a plain scan stores every intermediate of every step (pair arrays,
@@ -28,7 +29,6 @@ What is differentiable, and what is not:
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
@@ -50,33 +50,7 @@ __all__ = [
     "make_probe_loss",
     "rollout",
     "step_times",
-    "translate_scene",
-    "with_particle_probes",
 ]
-
-
-def translate_scene(scene: Scene, offset: tuple[float, float]) -> Scene:
-    """The same scene moved rigidly by ``offset`` [m] (positions, domain and point probes).
-
-    The physics is translation invariant (gravity is uniform), so the probe histories agree
-    to round-off. (Before commit 9db8dc5 a particle at exactly (0, 0), the bottom-left wall
-    corner of the tank scenes, got NaN cotangents from the DS padding slots, and moving the
-    scene off the origin was the workaround; tests/test_grad.py::test_grad_finite_at_origin
-    guards the fix.)
-    """
-    off = np.asarray(offset, dtype=np.float64).reshape(2)
-    probes = tuple(
-        p if p.point is None else p._replace(point=tuple(float(v) for v in np.add(p.point, off)))
-        for p in scene.probes
-    )
-    return dataclasses.replace(
-        scene,
-        r=scene.r + off,
-        lower=tuple(float(v) for v in np.add(scene.lower, off)),
-        upper=tuple(float(v) for v in np.add(scene.upper, off)),
-        probes=probes,
-        config={**scene.config, "translated_by": [float(v) for v in off]},
-    )
 
 
 def step_times(dt: float, n_steps: int, t0: float = 0.0) -> np.ndarray:
@@ -219,24 +193,6 @@ def window_loss(run: Callable, times: np.ndarray, tgt: np.ndarray, w: np.ndarray
 
     return ProbeLoss(fn=fn, times=times, target=np.asarray(tgt[..., 0] if single else tgt),
                      weights=w, probe=probe if single else names)
-
-
-def with_particle_probes(scene: Scene, indices, prefix: str = "p") -> tuple[Scene, tuple]:
-    """The scene with a particle probe ``f"{prefix}{i}"`` added for every index i.
-
-    Returns (scene, names). A loss over many probes (a pressure field rather than one
-    point) averages out the pair-by-pair switching of DS and makes the loss in α_ds far
-    smoother; see tests/test_calibrate.py.
-    """
-    from jisph.physics import Probe
-
-    idx = [int(i) for i in np.asarray(indices).ravel()]
-    new = tuple(Probe(name=f"{prefix}{i}", index=i) for i in idx)
-    names = tuple(p.name for p in new)
-    clash = set(names) & {p.name for p in scene.probes}
-    if clash:
-        raise ValueError(f"probe names {sorted(clash)} already exist")
-    return dataclasses.replace(scene, probes=scene.probes + new), names
 
 
 def central_difference(

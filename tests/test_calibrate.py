@@ -29,9 +29,9 @@ from jisph.calibrate import (
 )
 from jisph.driver import Simulation
 from jisph.ensemble import Ensemble
-from jisph.grad import with_particle_probes
 from jisph.model import MODEL3
 from jisph.scenes import oscillating_gravity as og
+from jisph.scenes.edit import with_particle_probes
 from jisph.state import Kind
 
 TWIN = dict(case="CASE4", dx=0.01, width=0.2, depth=0.05, dt=5e-4, jitter=0.3,

@@ -23,9 +23,10 @@ import numpy as np
 import pytest
 
 from jisph.driver import Simulation
-from jisph.grad import central_difference, make_probe_loss, rollout, translate_scene
+from jisph.grad import central_difference, make_probe_loss, rollout
 from jisph.model import MODEL3
 from jisph.scenes import oscillating_gravity as og
+from jisph.scenes.edit import translate_scene
 
 N_STEPS = 50
 

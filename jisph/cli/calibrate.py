@@ -38,7 +38,7 @@ def add_parser(sub) -> None:
     c.add_argument("--lr", type=float, default=0.15, help="initial learning rate (logit units)")
     c.add_argument("--final-lr", type=float, default=0.005, help="final learning rate")
     c.add_argument("--offset", default="0,0", metavar="DX,DY",
-                   help="rigid translation of the scene [m] (jisph.grad.translate_scene; "
+                   help="rigid translation of the scene [m] (jisph.scenes.edit.translate_scene; "
                         "default 0,0)")
     c.add_argument("--dtype", default="float64", choices=["float32", "float64"])
     c.add_argument("--out", default="out/calibrate", help="output directory")
@@ -50,10 +50,10 @@ def run(args) -> int:
         jax.config.update("jax_enable_x64", True)
     from jisph.calibrate import calibrate, twin_target
     from jisph.driver import Simulation
-    from jisph.grad import translate_scene
     from jisph.model import get_model
     from jisph.plotting import plot_calibration
     from jisph.scenes import build_scene
+    from jisph.scenes.edit import translate_scene
 
     model = get_model(args.model)
     if not model.ds:

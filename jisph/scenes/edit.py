@@ -1,0 +1,50 @@
+"""Scene → Scene: a copy of a built scene moved rigidly, or with more probes (for losses
+over a pressure field, docs/method.md §10)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from jisph.physics import Probe
+from jisph.scenes.builder import Scene
+
+__all__ = ["translate_scene", "with_particle_probes"]
+
+
+def translate_scene(scene: Scene, offset: tuple[float, float]) -> Scene:
+    """The same scene moved rigidly by ``offset`` [m] (positions, domain and point probes).
+
+    The physics is translation invariant (gravity is uniform), so the probe histories agree
+    to round-off (tests/test_grad.py).
+    """
+    off = np.asarray(offset, dtype=np.float64).reshape(2)
+    probes = tuple(
+        p if p.point is None else p._replace(point=tuple(float(v) for v in np.add(p.point, off)))
+        for p in scene.probes
+    )
+    return dataclasses.replace(
+        scene,
+        r=scene.r + off,
+        lower=tuple(float(v) for v in np.add(scene.lower, off)),
+        upper=tuple(float(v) for v in np.add(scene.upper, off)),
+        probes=probes,
+        config={**scene.config, "translated_by": [float(v) for v in off]},
+    )
+
+
+def with_particle_probes(scene: Scene, indices, prefix: str = "p") -> tuple[Scene, tuple]:
+    """The scene with a particle probe ``f"{prefix}{i}"`` added for every index i.
+
+    Returns (scene, names). A loss over many probes (a pressure field rather than one
+    point) averages out the pair-by-pair switching of DS and makes the loss in α_ds far
+    smoother; see tests/test_calibrate.py.
+    """
+    idx = [int(i) for i in np.asarray(indices).ravel()]
+    new = tuple(Probe(name=f"{prefix}{i}", index=i) for i in idx)
+    names = tuple(p.name for p in new)
+    clash = set(names) & {p.name for p in scene.probes}
+    if clash:
+        raise ValueError(f"probe names {sorted(clash)} already exist")
+    return dataclasses.replace(scene, probes=scene.probes + new), names
