@@ -27,6 +27,8 @@ a few sweeps, |δr| ≤ 0.05 dx each.
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -43,6 +45,7 @@ MIN_SEPARATION = 0.9
 SEPARATION_SWEEPS = 20
 
 
+@functools.partial(jax.jit, static_argnames=("vol", "h"))
 def _concentration(r, idx, vol, h):
     pr = ops.make_pairs(r, idx, h)
     c = vol * kernel.w0(h) + jnp.sum(vol * pr.w, axis=1)
@@ -73,7 +76,6 @@ def relax_layout(
     lattice as an rms distance in dx). min_separation: the smallest pair distance [dx] the
     layout is then pushed to, in (0, 1) (None: no separation pass).
     """
-    from jisph.neighbours import NeighbourSearch
 
     iterations = ITERATIONS if iterations is None else iterations
     if iterations < 1:
@@ -87,12 +89,16 @@ def relax_layout(
     free = np.asarray(free, bool)
     h = h_over_dx * dx
     vol = dx * dx / kernel.lattice_sum(h_over_dx)
-    lo = np.minimum(r.min(axis=0), r_lattice.min(axis=0)) - dx
-    hi = np.maximum(r.max(axis=0), r_lattice.max(axis=0)) + dx
-    search = NeighbourSearch(cutoff=2 * h, skin=0.5 * h, lower=tuple(lo), upper=tuple(hi))
+    # the box rounded out to whole dx: every seed of one scene shares the search and the
+    # compiled packing (one compile per scene geometry and process)
+    lo = np.floor((np.minimum(r.min(axis=0), r_lattice.min(axis=0)) - dx) / dx) * dx
+    hi = np.ceil((np.maximum(r.max(axis=0), r_lattice.max(axis=0)) + dx) / dx) * dx
+    search = _search(2 * h, 0.5 * h, tuple(map(float, lo)), tuple(map(float, hi)))
     rl = jnp.asarray(r_lattice)
-    nb_l = search.allocate(rl)
-    c_l, divr_l, grad_l = _concentration(rl, nb_l.idx, vol, h)
+    # one list, sized on the lattice (the same for every seed, so one compile per geometry);
+    # it follows the jittered layout by updates, which report an overflow
+    nb = _lattice_list(search, np.ascontiguousarray(r_lattice).tobytes(), rl)
+    c_l, divr_l, grad_l = _concentration(rl, nb.idx, vol, h)
     on_surface = np.asarray((c_l < beta) & (divr_l < divr_surface))
     move = jnp.asarray(free & ~(on_surface & HOLD_SURFACE))
     inner = jnp.asarray(free & ~on_surface)  # where the spread of C is measured
@@ -101,15 +107,88 @@ def relax_layout(
     normal = jnp.asarray(gl / np.maximum(np.linalg.norm(gl, axis=1, keepdims=True), 1e-30))
     cap = 0.1 * dx
 
-    def spread(c):
-        mean = jnp.sum(jnp.where(inner, c, 0.0)) / jnp.sum(inner)
-        return jnp.sqrt(jnp.sum(jnp.where(inner, (c - mean) ** 2, 0.0)) / jnp.sum(inner))
+    statics = dict(search=search, iterations=iterations, coefficient=coefficient, h=h,
+                   vol=vol, cap=cap)
+
+    x = jnp.asarray(r)
+    nb = _refresh(x, nb, search=search)
+    c0, _, _ = _concentration(x, nb.idx, vol, h)
+    best, best_spread, best_it, overflow = _pack(x, nb, grad_l, normal, on_surf, move, inner,
+                                                 **statics)
+    if bool(overflow | nb.did_buffer_overflow):
+        raise RuntimeError("packing: the neighbour list overflowed; lower the coefficient")
+    best_spread, best_it = float(best_spread), int(best_it)
+    d_before = _closest_pair(best, nb.idx) / dx
+    if min_separation is not None:
+        best = _separate(best, nb, move, search=search, d_min=min_separation * dx)
+    out = np.asarray(best)
+    mv = np.asarray(move)
+    nb = _refresh(jnp.asarray(out), nb, search=search)
+    report = {
+        "method": "Fickian packing of the jittered lattice",
+        "iterations": iterations,
+        "coefficient": coefficient,
+        "min_separation_dx": min_separation,
+        "closest_pair_dx_packed": float(d_before),
+        "closest_pair_dx_after": float(_closest_pair(jnp.asarray(out), nb.idx) / dx),
+        "concentration_std_separated": float(_spread(_concentration(jnp.asarray(out), nb.idx,
+                                                                    vol, h)[0], inner)),
+        "kept_iteration": best_it,
+        "concentration_std_before": float(_spread(c0, inner)),
+        "concentration_std_after": best_spread,
+        "rms_offset_from_lattice_dx_before": float(
+            np.sqrt(np.mean(np.sum((r[mv] - r_lattice[mv]) ** 2, axis=1))) / dx
+        ),
+        "rms_offset_from_lattice_dx_after": float(
+            np.sqrt(np.mean(np.sum((out[mv] - r_lattice[mv]) ** 2, axis=1))) / dx
+        ),
+    }
+    return out, report
+
+
+@functools.lru_cache(maxsize=16)
+def _search(cutoff: float, skin: float, lower: tuple, upper: tuple):
+    from jisph.neighbours import NeighbourSearch
+
+    return NeighbourSearch(cutoff=cutoff, skin=skin, lower=lower, upper=upper)
+
+
+_LISTS: dict = {}
+
+
+def _lattice_list(search, key: bytes, rl):
+    """The list allocated on the lattice, kept per (search, lattice): jax-md's allocate makes
+    new cell-list functions, part of the list's pytree structure, so a fresh list would
+    recompile every jitted function it is passed to."""
+    k = (search, key)
+    if k not in _LISTS:
+        if len(_LISTS) >= 16:
+            _LISTS.clear()
+        _LISTS[k] = search.allocate(rl, extra_capacity=16)
+    return _LISTS[k]
+
+
+@functools.partial(jax.jit, static_argnames=("search",))
+def _refresh(x, nb, *, search):
+    return search.update(x, nb)
+
+
+def _spread(c, inner):
+    mean = jnp.sum(jnp.where(inner, c, 0.0)) / jnp.sum(inner)
+    return jnp.sqrt(jnp.sum(jnp.where(inner, (c - mean) ** 2, 0.0)) / jnp.sum(inner))
+
+
+@functools.partial(jax.jit, static_argnames=("search", "iterations", "coefficient", "h", "vol",
+                                             "cap"))
+def _pack(x, nb, grad_l, normal, on_surf, move, inner, *, search, iterations, coefficient, h,
+          vol, cap):
+    """The packing iterations (module docstring); returns the iterate of smallest spread."""
 
     def body(carry, it):
         x, nb, best, best_spread, best_it = carry
         nb = search.update(x, nb)
         c, _, grad = _concentration(x, nb.idx, vol, h)
-        s = spread(c)  # of the iterate x, before this move
+        s = _spread(c, inner)  # of the iterate x, before this move
         better = s < best_spread
         best = jnp.where(better, x, best)
         best_it = jnp.where(better, it, best_it)
@@ -121,47 +200,9 @@ def relax_layout(
         d = jnp.where(n > cap, d * cap / jnp.maximum(n, 1e-30), d)
         return (jnp.where(move[:, None], x + d, x), nb, best, best_spread, best_it), None
 
-    @jax.jit
-    def run(x, nb):
-        init = (x, nb, x, jnp.asarray(jnp.inf, x.dtype), jnp.asarray(0))
-        (_, nb, best, best_spread, best_it), _ = jax.lax.scan(
-            body, init, jnp.arange(iterations + 1)
-        )
-        return best, best_spread, best_it, nb.did_buffer_overflow
-
-    x = jnp.asarray(r)
-    nb = search.allocate(x, extra_capacity=8)
-    c0, _, _ = _concentration(x, nb.idx, vol, h)
-    best, best_spread, best_it, overflow = run(x, nb)
-    if bool(overflow):
-        raise RuntimeError("packing: the neighbour list overflowed; lower the coefficient")
-    best_spread, best_it = float(best_spread), int(best_it)
-    d_before = _closest_pair(best, nb.idx) / dx
-    if min_separation is not None:
-        best = _separate(best, nb, search, move, min_separation * dx)
-    out = np.asarray(best)
-    mv = np.asarray(move)
-    nb = search.update(jnp.asarray(out), nb)
-    report = {
-        "method": "Fickian packing of the jittered lattice",
-        "iterations": iterations,
-        "coefficient": coefficient,
-        "min_separation_dx": min_separation,
-        "closest_pair_dx_packed": float(d_before),
-        "closest_pair_dx_after": float(_closest_pair(jnp.asarray(out), nb.idx) / dx),
-        "concentration_std_separated": float(spread(_concentration(jnp.asarray(out), nb.idx,
-                                                                   vol, h)[0])),
-        "kept_iteration": best_it,
-        "concentration_std_before": float(spread(c0)),
-        "concentration_std_after": best_spread,
-        "rms_offset_from_lattice_dx_before": float(
-            np.sqrt(np.mean(np.sum((r[mv] - r_lattice[mv]) ** 2, axis=1))) / dx
-        ),
-        "rms_offset_from_lattice_dx_after": float(
-            np.sqrt(np.mean(np.sum((out[mv] - r_lattice[mv]) ** 2, axis=1))) / dx
-        ),
-    }
-    return out, report
+    init = (x, nb, x, jnp.asarray(jnp.inf, x.dtype), jnp.asarray(0))
+    (_, nb, best, best_spread, best_it), _ = jax.lax.scan(body, init, jnp.arange(iterations + 1))
+    return best, best_spread, best_it, nb.did_buffer_overflow
 
 
 def _pair_vectors(x, idx):
@@ -174,33 +215,34 @@ def _pair_vectors(x, idx):
                         jnp.inf)
 
 
+@jax.jit
+def _min_distance(x, idx):
+    return jnp.min(_pair_vectors(x, idx)[1])
+
+
 def _closest_pair(x, idx) -> float:
-    _, d = _pair_vectors(x, idx)
-    return float(jnp.min(d))
+    return float(_min_distance(x, idx))
 
 
-def _separate(x, nb, search, move, d_min: float, sweeps: int = SEPARATION_SWEEPS):
+@functools.partial(jax.jit, static_argnames=("search", "d_min", "sweeps"))
+def _separate(x, nb, move, *, search, d_min: float, sweeps: int = SEPARATION_SWEEPS):
     """Push the movable particles out of each other's distance ``d_min`` [m] (see the module
     docstring): Jacobi sweeps of symmetric pair displacements."""
     n = x.shape[0]
     share = jnp.where(move, 0.5, 1.0)  # a free particle takes all the overlap against a fixed one
     cap = 0.05 * d_min
 
-    @jax.jit
-    def sweep_all(x, nb):
-        def sweep(carry, _):
-            x, nb = carry
-            nb = search.update(x, nb)
-            v, d = _pair_vectors(x, nb.idx)
-            overlap = jnp.where(d < d_min, d_min - d, 0.0)
-            j = jnp.minimum(nb.idx, n - 1)
-            w = overlap * share[j] / jnp.where(jnp.isfinite(d) & (d > 0), d, 1.0)
-            disp = jnp.sum(w[..., None] * jnp.where(jnp.isfinite(v), v, 0.0), axis=1)
-            norm = jnp.linalg.norm(disp, axis=1, keepdims=True)
-            disp = jnp.where(norm > cap, disp * cap / jnp.maximum(norm, 1e-30), disp)
-            return (jnp.where(move[:, None], x + disp, x), nb), None
+    def sweep(carry, _):
+        x, nb = carry
+        nb = search.update(x, nb)
+        v, d = _pair_vectors(x, nb.idx)
+        overlap = jnp.where(d < d_min, d_min - d, 0.0)
+        j = jnp.minimum(nb.idx, n - 1)
+        w = overlap * share[j] / jnp.where(jnp.isfinite(d) & (d > 0), d, 1.0)
+        disp = jnp.sum(w[..., None] * jnp.where(jnp.isfinite(v), v, 0.0), axis=1)
+        norm = jnp.linalg.norm(disp, axis=1, keepdims=True)
+        disp = jnp.where(norm > cap, disp * cap / jnp.maximum(norm, 1e-30), disp)
+        return (jnp.where(move[:, None], x + disp, x), nb), None
 
-        (x, nb), _ = jax.lax.scan(sweep, (x, nb), None, length=sweeps)
-        return x
-
-    return sweep_all(x, nb)
+    (x, nb), _ = jax.lax.scan(sweep, (x, nb), None, length=sweeps)
+    return x
