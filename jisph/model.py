@@ -68,14 +68,15 @@ class Model:
         ≈ 1.24 on it, and it moves much less than ρ when particles are displaced: with the
         density test alone, 12 % of the interior particles of a ±0.1 dx jittered layout and the
         whole row under a slowly drifting surface are flagged (docs/method.md §6.1). At contact
-        lines ∇·r is 1.48 (flat wall) to 1.73 (against a convex hull): 1.7 flags the water line
-        at a moving body and stops MODEL4's churn there, but drops MODEL1's dam-break front
-        through the floor (docs/validation.md, Contact lines).
+        lines ∇·r is 1.48 (flat wall) to 1.73 (against a convex hull): 1.7 everywhere lowers
+        MODEL4's Table 1 errors but drops MODEL1's dam-break front through the floor
+        (docs/validation.md, Contact lines), so the presets use it beside a body only.
     surface_divr_body: the ∇·r threshold instead of ``surface_divr`` for fluid particles with a
-        body particle in their support (in (0, 2]; None: ``surface_divr`` there too). The
-        hull's convex, overhanging surface fills more of the support at the water line
-        (∇·r ≈ 1.73 at rest, a/10) than a flat wall does (1.48); a scene without a body is
-        unchanged (docs/method.md §6.1).
+        body particle in their support (in (0, 2]; default 1.7; None: ``surface_divr`` there
+        too; unused with surface_divr=None). The hull's convex, overhanging surface fills more
+        of the support at the water line (∇·r ≈ 1.73 at rest, a/10) than a flat wall does
+        (1.48): with 1.5 there MODEL4 churns beside a floating body and throws a particle out.
+        A scene without a body is unchanged (docs/method.md §6.1).
     h_over_dx: smoothing length over spacing, in [1, 2]; default 1.4 (docs/method.md §3: at
         1.3 a square lattice under pressure is unstable to a shear of alternate rows with the
         CISPH gradient, at 1.5 the GC models lose accuracy).
@@ -138,7 +139,7 @@ class Model:
     kappa: float | None = None
     beta: float = 0.97
     surface_divr: float | None = 1.5
-    surface_divr_body: float | None = None
+    surface_divr_body: float | None = 1.7
     h_over_dx: float = 1.4
     det_min: float = 0.3
     gc_safeguard: str = "identity"
@@ -175,9 +176,6 @@ class Model:
         if self.surface_divr is not None:
             _check_range("surface_divr", self.surface_divr, 0.0, 2.0, lo_open=True)
         if self.surface_divr_body is not None:
-            if self.surface_divr is None:
-                raise ValueError("surface_divr_body needs surface_divr (the ∇·r test); "
-                                 "got surface_divr=None")
             _check_range("surface_divr_body", self.surface_divr_body, 0.0, 2.0, lo_open=True)
         _check_range("det_min", self.det_min, 0.0, 2.0, hi_open=True)
         _check_range("courant", self.courant, 0.0, 1.0, lo_open=True)

@@ -66,8 +66,9 @@ def test_divr_on_the_rows_and_at_the_contact_lines(tank):
     """The ∇·r values the surface threshold sits between (docs/method.md §6.1, h = 1.4 dx):
     2 in the bulk, 1.84 one row under a flat surface, 1.24 on it, 1.48 at a wall's contact
     line, and 1.73 at the water line against the floating cylinder's hull (dx = a/10), where
-    ρ* = 0.945 ρ0 already fails the density test: the preset 1.5 solves that particle as
-    interior; the option 1.7 flags it once ∇·r has fallen by 0.035 as the hull descends."""
+    ρ* = 0.945 ρ0 already fails the density test: 1.5 would solve that particle as interior;
+    the preset surface_divr_body = 1.7 flags it once ∇·r has fallen by 0.035 as the hull
+    descends."""
     from jisph.scenes import floating_cylinder as fc
 
     p0, lay = tank["p0"], tank["lay"]
@@ -98,19 +99,21 @@ def test_divr_on_the_rows_and_at_the_contact_lines(tank):
     assert divr[i] == pytest.approx(1.735, abs=2e-3)
     assert model.surface_divr < divr[i] < 1.75
 
-    # surface_divr_body=1.75 flags that particle and changes no flag away from the hull
+    # the preset surface_divr_body = 1.7 flags it once ∇·r has fallen by 0.035 (1.75: at rest)
+    # and changes no flag away from the hull
+    assert model.surface_divr_body == 1.7
     lay_b = sg.make_layout(scene.kind, scene.wall_of, scene.body)
 
-    def flags(**kw):
+    def flags(limit):
         return np.asarray(sg.density_and_surface(pr, p.m, lay_b, beta=model.beta, rho0=1000.0,
                                                  h=sim.h, surface_divr=model.surface_divr,
-                                                 **kw)[1])
+                                                 surface_divr_body=limit)[1])
 
-    preset, body = flags(), flags(surface_divr_body=1.75)
-    assert not preset[i] and body[i]
+    flat, body = flags(None), flags(1.75)
+    assert not flat[i] and body[i] and not flags(model.surface_divr_body)[i]
     far = gap > 2 * sim.h + 2 * dx
-    assert np.array_equal(preset[far], body[far]) and preset[fl & far].any()
-    assert np.array_equal(flags(surface_divr_body=model.surface_divr), preset)
+    assert np.array_equal(flat[far], body[far]) and flat[fl & far].any()
+    assert np.array_equal(flags(model.surface_divr), flat)
 
 
 def test_contact_line_walls_are_not_solved(tank):
