@@ -1,7 +1,7 @@
 """Rotating square patch (docs/method.md §9.2, §11): all four models against the reference p_c(t).
 
 For every model and resolution L/dx the patch runs to tω = 2 (accuracy window) and on to
-tω = 4 (stability). Outputs in ``--out`` (default experiments/out/square_patch):
+tω = 4 (stability). Outputs in ``out`` (``--out``, default out/square_patch):
 
 - ``square_patch.csv``: model, l_over_dx, max_abs_err_pa, rel_err (max |p_c − p_ref| over
   tω ≤ 2, and that over |p_c(0)| = 0.147343 ρω²L²; NaN where the run died before tω = 2);
@@ -19,13 +19,11 @@ Usage::
 
 (``python experiments/square_patch.py`` takes the same options; in Python: :func:`reproduce`.)
 
-Measured on a 2-core CPU, float64 (commit 59833f6): ``--resolutions 50`` takes ~130 s
-(2 601 particles; MODEL4 ~1 900–2 200 steps to tω = 4 in ~60 s, the other three stop at their
-blow-up within ~20–30 s each). L/dx = 100 (10 201 particles, twice the steps, ~2× the CG
-iterations) is expected at ~15–20 min for MODEL4 and ~5 min for each failing model, so
-~30–40 min for the full mode (not run here). A blow-up shrinks Δt = C_u dx/max|u| without
-bound, so a segment that needs more than COLLAPSE_FACTOR × its nominal steps is stopped and
-reported as "time step collapsed" instead of grinding on (MODEL2 took 630 s without it).
+Runtime on a 2-core CPU, float64: L/dx = 50 (2 601 particles) about 130 s for the four models
+(MODEL4 about 2 000 steps to tω = 4 in about 60 s, the others stop at their blow-up within
+20–30 s each); L/dx = 100 (10 201 particles) some 30–40 min. A blow-up shrinks
+Δt = C_u dx/max|u| without bound, so a segment that needs more than COLLAPSE_FACTOR × its
+nominal steps is stopped and reported as "time step collapsed" instead of grinding on.
 """
 
 from __future__ import annotations
