@@ -20,6 +20,7 @@ import numpy as np
 from jisph.driver import Simulation, SimulationError
 from jisph.model import PRESETS
 from jisph.neighbours import DomainError
+from jisph.plotting.reproductions import speed_accuracy_figure
 from jisph.scenes import oscillating_gravity, square_patch
 
 FIELDS = ["scene", "model", "resolution", "dx", "n", "dtype", "t_sim", "status", "wall_s",
@@ -98,32 +99,5 @@ def speed_accuracy(out: Path, *, models=tuple(PRESETS), resolutions=(10, 20, 40)
         w = csv.DictWriter(fh, fieldnames=FIELDS)
         w.writeheader()
         w.writerows(rows)
-    _pareto(rows, out / "speed_accuracy.png")
+    speed_accuracy_figure(rows, out / "speed_accuracy.png")
     return rows
-
-
-def _pareto(rows, path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    scenes = sorted({r["scene"] for r in rows})
-    fig, axes = plt.subplots(1, len(scenes), figsize=(6 * len(scenes), 4.5), squeeze=False)
-    for ax, s in zip(axes[0], scenes, strict=True):
-        for r in rows:
-            if r["scene"] != s or not math.isfinite(r["error"]):
-                continue
-            mk = "o" if r["dtype"] == "float64" else "s"
-            ax.scatter(r["wall_per_sim_s"], r["error"], marker=mk,
-                       color=f"C{int(r['model'][-1]) - 1}")
-            ax.annotate(f"{r['resolution']}", (r["wall_per_sim_s"], r["error"]), fontsize=7)
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("wall time per simulated second [s]")
-        ax.set_ylabel(next((r["error_name"] for r in rows if r["scene"] == s), "error"))
-        ax.set_title(f"{s} (colour: MODEL1–4; o float64, s float32; label H/dx or L/dx)",
-                     fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)

@@ -26,8 +26,8 @@ from jisph.driver import Simulation, SimulationError
 from jisph.manifest import write_manifest
 from jisph.model import PRESETS, get_model
 from jisph.neighbours import DomainError
+from jisph.plotting.reproductions import dam_break_figure
 from jisph.scenes import dam_break as db
-from jisph.state import Kind
 
 COLUMNS = ("model", "status", "reached_T", "front_err_martin_moyce", "front_err_koshizuka_oka",
            "Z_at_T2", "Z_at_T3", "steps", "wall_s", "n", "error")
@@ -79,38 +79,6 @@ def run_model(name: str, lod: int, t_end: float, a: float, overrides: dict, out:
     return row
 
 
-def figure(rows, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 1 + len(rows), figsize=(4.5 * (1 + len(rows)), 3.8))
-    ax = axes[0]
-    data = db.front_data()
-    ax.plot(*data["martin_moyce"], "ks", ms=4, label="Martin & Moyce 1952")
-    ax.plot(*data["koshizuka_oka"], "k^", ms=4, label="Koshizuka & Oka 1996")
-    for r in rows:
-        T, Z, *_ = r["_series"]
-        ax.plot(T, Z, lw=1, label=f"{r['model']}" + ("" if r["status"] == "ok" else " (stopped)"))
-    ax.set_xlim(0, max(r["reached_T"] for r in rows) + 0.2)
-    ax.set_ylim(1, 4.5)
-    ax.set_xlabel("T = t sqrt(2g/a)")
-    ax.set_ylabel("Z = x_front / a")
-    ax.legend(fontsize=7)
-    for ax, r in zip(axes[1:], rows, strict=True):
-        _, _, r_end, kind = r["_series"]
-        if r_end is not None:
-            fl = kind == Kind.FLUID
-            ax.scatter(r_end[fl, 0], r_end[fl, 1], s=0.5, c="tab:blue")
-            ax.scatter(r_end[~fl, 0], r_end[~fl, 1], s=0.5, c="0.5")
-        ax.set_aspect("equal")
-        ax.set_title(f"{r['model']} at T = {r['reached_T']:.2f}", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
 def reproduce(out: str | Path, *, models: Sequence[str] = tuple(PRESETS), lod: int = 40,
               T: float = 3.0, a: float = 0.146, overrides: dict | None = None) -> list[dict]:
     """Run ``models`` (float64) at dx = a/lod to T, write the CSVs, the figure and the manifest
@@ -139,7 +107,7 @@ def reproduce(out: str | Path, *, models: Sequence[str] = tuple(PRESETS), lod: i
         w.writeheader()
         for r in rows:
             w.writerow({k: r.get(k, "") for k in COLUMNS})
-    figure(rows, out / "dam_break.png")
+    dam_break_figure(rows, out / "dam_break.png")
     for r in rows:
         (out / f"run_{r['model']}.h5").unlink(missing_ok=True)
         (out / f"run_{r['model']}.xdmf").unlink(missing_ok=True)

@@ -29,6 +29,7 @@ import numpy as np
 from jisph.driver import Simulation, SimulationError
 from jisph.model import PRESETS, get_model
 from jisph.observers import Observer
+from jisph.plotting.reproductions import heave_figure
 from jisph.scenes import floating_cylinder as fc
 
 COLUMNS = ("model", "period_err_rel", "extremum1_err_rel", "extremum2_err_rel",
@@ -112,35 +113,15 @@ def reproduce(out: str | Path, *, models: Sequence[str] = tuple(PRESETS), quick:
               + "; " + ", ".join(f"{k} {v:+.3f}" for k, v in err.items())
               + f"; max fluid speed {sp.max():.3f} m/s", flush=True)
     if equilibrium:
-        _plot(curves, out / "floating_cylinder_equilibrium.png", f"y0 = 0, dx = {dx * 1e3:.2f} mm")
+        heave_figure(curves, out / "floating_cylinder_equilibrium.png",
+                     f"y0 = 0, dx = {dx * 1e3:.2f} mm")
         print(f"runtime {time.perf_counter() - t_all:.0f} s")
         return rows
     with open(out / "floating_cylinder.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=COLUMNS)
         w.writeheader()
         w.writerows(rows)
-    _plot(curves, out / "floating_cylinder.png", f"dx = {dx * 1e3:.2f} mm, {width} × {depth} m")
+    heave_figure(curves, out / "floating_cylinder.png",
+                 f"dx = {dx * 1e3:.2f} mm, {width} × {depth} m")
     print(f"runtime {time.perf_counter() - t_all:.0f} s; wrote {out}/floating_cylinder.csv/png")
     return rows
-
-
-def _plot(curves: dict, path: Path, title: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    ref = fc.reference()
-    fig, ax = plt.subplots(figsize=(8, 4))
-    ax.plot(ref["t_s"], ref["y_m"] * 1e3, "k-", lw=2, label="linear theory (reference)")
-    for name, (t, y) in curves.items():
-        ax.plot(t, y * 1e3, lw=1, label=name)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("heave y [mm]")
-    ax.set_title(f"Floating cylinder heave, {title}")
-    ax.axhline(0.0, color="0.7", lw=0.5)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-

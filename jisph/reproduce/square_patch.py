@@ -38,6 +38,8 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from jisph.plotting.reproductions import patch_pressure_figure, patch_snapshots_figure
+
 #: tω at which the runs are cut into segments (snapshots and tip-radius checks land there)
 CHECKPOINTS = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0, 2.5, 3.0, 3.5, 4.0)
 #: a segment that needs more than this many times its nominal step count (Δt = dt_max) is a
@@ -165,91 +167,6 @@ def run_one(model, l_over_dx: int, t_omega_end: float, t_omega_acc: float, out: 
     }
 
 
-def plot_pc(results: list[dict], path: Path, t_omega_acc: float) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from jisph.scenes import square_patch as sp
-
-    lods = sorted({r["l_over_dx"] for r in results})
-    fig, axes = plt.subplots(1, len(lods), figsize=(6 * len(lods), 4.2), squeeze=False)
-    ref = sp.reference()
-    for ax, lod in zip(axes[0], lods, strict=True):
-        ax.plot(ref["t_omega"], ref["p_c_nondim"], "k-", lw=2.5, alpha=0.5, label="reference")
-        for r in results:
-            if r["l_over_dx"] != lod:
-                continue
-            lab = f"{r['model']} (max err {100 * r['rel_err']:.1f} %)"
-            if r["failure"]:
-                lab = f"{r['model']} (failed at tω = {r['reached_t_omega']:.2f})"
-            ax.plot(r["t"], r["pc"] / r["scale"], lw=1.0, label=lab)
-        ax.axvline(t_omega_acc, color="0.6", ls=":", lw=0.8)
-        ax.set_xlabel("tω")
-        ax.set_ylabel("p_c / (ρ ω² L²)")
-        ax.set_title(f"rotating square patch, L/dx = {lod}")
-        ax.set_ylim(-0.2, 0.05)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
-def _snapshot(r: dict, tw) -> tuple[float, np.ndarray, np.ndarray] | None:
-    """(tω, positions, pressure) of run r at checkpoint tw, or its last clean state."""
-    if tw == "last":
-        return r["last_clean"] if r["failure"] else None
-    return (tw, *r["snaps"][tw]) if tw in r["snaps"] else None
-
-
-def plot_snapshots(results: list[dict], lod: int, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    rows = [r for r in results if r["l_over_dx"] == lod]
-    cols: list = sorted({tw for r in rows for tw in r["snaps"]})
-    if any(r["failure"] for r in rows):
-        cols.append("last")  # the last clean checkpoint of a run that failed
-    fig, axes = plt.subplots(len(rows), len(cols), figsize=(3.4 * len(cols) + 1, 3.4 * len(rows)),
-                             squeeze=False, constrained_layout=True)
-    sc = None
-    for k, tw in enumerate(cols):
-        # one scale per column: the patch's extent (capped at 3.5 L against stray particles)
-        lim = 0.6
-        for r in rows:
-            snap = _snapshot(r, tw)
-            if snap is not None:
-                ext = np.quantile(np.abs(snap[1]), 0.999) / r["side"]
-                lim = max(lim, 1.05 * float(ext))
-        lim = min(lim, 3.5)
-        for i, r in enumerate(rows):
-            ax = axes[i][k]
-            ax.set_aspect("equal")
-            ax.set_xlim(-lim, lim)
-            ax.set_ylim(-lim, lim)
-            ax.set_xticks([])
-            ax.set_yticks([])
-            snap = _snapshot(r, tw)
-            if snap is None:
-                label = "last clean: run did not fail" if tw == "last" else f"tω = {tw:g}: no data"
-                ax.set_title(f"{r['model']}, {label}", fontsize=9)
-                continue
-            tws, pos, p = snap
-            size = max(0.5, 4000.0 / len(p))
-            sc = ax.scatter(pos[:, 0] / r["side"], pos[:, 1] / r["side"], c=p / r["scale"], s=size,
-                            cmap="viridis", vmin=-0.16, vmax=0.02, linewidths=0)
-            extra = " (last clean)" if tw == "last" else ""
-            ax.set_title(f"{r['model']}, tω = {tws:g}{extra}", fontsize=9)
-    if sc is not None:
-        fig.colorbar(sc, ax=axes, shrink=0.8, label="p / (ρ ω² L²)")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
 def write_tables(results: list[dict], out: Path) -> None:
     with open(out / "square_patch.csv", "w", newline="") as fh:
         w = csv.writer(fh)
@@ -318,9 +235,9 @@ def reproduce(out: str | Path, *, models: Sequence[str] | None = None,
                   f"{r['cg_failures']} PCG misses",
                   flush=True)
             write_tables(results, out)
-    plot_pc(results, out / "square_patch_pc.png", t_acc)
+    patch_pressure_figure(results, out / "square_patch_pc.png", t_acc)
     for lod in lods:
-        plot_snapshots(results, lod, out / f"square_patch_snapshots_L{lod}.png")
+        patch_snapshots_figure(results, lod, out / f"square_patch_snapshots_L{lod}.png")
     total = time.perf_counter() - t_start
     print(f"wrote {out / 'square_patch.csv'}, {out / 'square_patch_details.csv'} and plots; "
           f"total runtime {total:.1f} s ({dtype}, {jax.devices()[0].platform})")

@@ -15,6 +15,7 @@ import numpy as np
 from jisph.driver import Simulation, SimulationError
 from jisph.model import PRESETS
 from jisph.neighbours import DomainError
+from jisph.plotting.reproductions import table1_figures
 from jisph.scenes import oscillating_gravity
 
 PAPER = {  # N/m², paper Table 1; MODEL2 "not measurable"
@@ -134,7 +135,7 @@ def reproduce(
     _write_csv(out, rows)
     _markdown(out / "table1.md", rows, models, cases, dx=dx, t_end=t_end, dtype=dtype, total=total,
               overrides=overrides)
-    _figures(out, rows)
+    table1_figures(out, rows)
     from jisph.manifest import write_manifest
 
     write_manifest(out, command=command, dx=dx, t_end=t_end, width=width, dtype=dtype,
@@ -209,46 +210,3 @@ def _markdown(path, rows, models, cases, *, dx, t_end, dtype, total, overrides=N
         lines.append(f"| {c} | " + " | ".join(cells) + " |")
     lines += ["", f"Total runtime {total:.0f} s."]
     Path(path).write_text("\n".join(lines) + "\n")
-
-
-def _figures(out: Path, rows) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    cases = sorted({r["case"] for r in rows})
-    fig, axes = plt.subplots(len(cases), 1, figsize=(10, 2.6 * len(cases)), squeeze=False)
-    for ax, c in zip(axes[:, 0], cases, strict=True):
-        theory_drawn = False
-        for r in rows:
-            if r["case"] != c or "_series" not in r:
-                continue
-            t, pw, _pi, th, _ = r["_series"]
-            if not theory_drawn:
-                ax.plot(t, th, "k-", lw=1.5, label="theory ρ0 g_d H")
-                theory_drawn = True
-            ax.plot(t, pw, lw=0.7, label=f"{r['model']} ({r['rmse_wall']:.1f} Pa)")
-        ax.set_title(c)
-        ax.set_ylabel("p bottom [Pa]")
-        if theory_drawn:
-            ax.legend(fontsize=7, ncol=3)
-    axes[-1, 0].set_xlabel("t [s]")
-    fig.tight_layout()
-    fig.savefig(out / "table1_pressure.png", dpi=110)
-    plt.close(fig)
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.5))
-    for r in rows:
-        if "_series" not in r or r["case"] != cases[0]:
-            continue
-        t, *_, info = r["_series"]
-        axes[0].plot(t, info["min_det_m"], lw=0.7, label=r["model"])
-        axes[1].semilogy(t, info["max_speed"], lw=0.7, label=r["model"])
-    axes[0].set_ylabel("min det M_i (fluid)")
-    axes[1].set_ylabel("max speed [m/s]")
-    for ax in axes:
-        ax.set_xlabel("t [s]")
-        ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out / "table1_diagnostics.png", dpi=110)
-    plt.close(fig)
