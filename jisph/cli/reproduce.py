@@ -46,6 +46,8 @@ def add_parser(sub) -> None:
     t1.add_argument("--width", type=float, default=1.0, help="tank width [m] (default 1.0)")
     t1.add_argument("--seed", type=int, default=0,
                     help="seed of the irregular cases' jitter (default 0, >= 0)")
+    t1.add_argument("--quick", action="store_true",
+                    help="check the reproduction: dx = 1 cm, t <= 0.2 s, 0.5 m tank")
     t1.add_argument("--out", default="out/table1", help="output directory")
     bp = what.add_parser("bench", help="speed against accuracy: models × resolutions × dtypes")
     bp.add_argument("--resolutions", default="10,20,40",
@@ -56,6 +58,8 @@ def add_parser(sub) -> None:
     bp.add_argument("--t-og", type=float, default=0.2, help="tank window [s] (default 0.2)")
     bp.add_argument("--t-omega", type=float, default=1.0, help="patch window in tω (default 1)")
     bp.add_argument("--width", type=float, default=1.0, help="tank width [m] (default 1.0)")
+    bp.add_argument("--quick", action="store_true",
+                    help="H/dx, L/dx in {10, 20}, 0.2 m tank, 0.05 s / tω = 0.25")
     bp.add_argument("--out", default="out/bench", help="output directory")
     sp = what.add_parser("square-patch", help=SCENE_HELP["square-patch"])
     sp.add_argument("--quick", action="store_true",
@@ -103,6 +107,9 @@ def run(args: argparse.Namespace, argv: list[str] | None = None) -> int:
     if args.what == "table1":
         from jisph.reproduce.table1 import reproduce
 
+        if args.quick:
+            args.dx, args.t_end, args.width = 0.01, 0.2, 0.5
+
         reproduce(out, dx=args.dx, t_end=args.t_end, width=args.width,
                   models=args.models.split(","), cases=args.cases.split(","),
                   dtype=args.dtype, overrides=overrides or None,
@@ -111,6 +118,8 @@ def run(args: argparse.Namespace, argv: list[str] | None = None) -> int:
     elif args.what == "bench":
         from jisph.reproduce.bench import speed_accuracy
 
+        if args.quick:
+            args.resolutions, args.t_og, args.t_omega, args.width = "10,20", 0.05, 0.25, 0.2
         res = tuple(int(v) for v in args.resolutions.split(","))
         if any(r < 4 for r in res):
             raise ValueError(f"resolutions = {args.resolutions} must all be >= 4")
