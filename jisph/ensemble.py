@@ -164,9 +164,8 @@ class Ensemble:
 
         transform: applied to each built scene (e.g. ``lambda s: translate_scene(s, off)``).
         """
-        kw = {"h_over_dx": model.h_over_dx, **build_kwargs}
-        scenes = [transform(build(seed=int(s), **kw)) if transform else build(seed=int(s), **kw)
-                  for s in seeds]
+        kw, tf = {"h_over_dx": model.h_over_dx, **build_kwargs}, transform or (lambda s: s)
+        scenes = [tf(build(seed=int(s), **kw)) for s in seeds]
         ens = cls(scenes, model, dtype=dtype, devices=devices, skin=skin,
                   capacity_multiplier=capacity_multiplier)
         ens.seeds = [int(s) for s in seeds]

@@ -23,6 +23,8 @@ def test_dam_break(tmp_path):
     assert row["model"] == "MODEL1" and row["status"] == "ok"
     assert float(row["reached_T"]) == pytest.approx(0.3, abs=1e-3)
     assert float(row["front_err_koshizuka_oka"]) < 0.05  # the front has barely moved at T = 0.3
+    z_end = float(_rows(out / "front_MODEL1.csv")[-1]["Z"])
+    assert 1.01 < z_end < 1.2  # moving, behind the experiments' Z ≈ 1.11 at T = 0.38
     assert (out / "dam_break.png").stat().st_size > 0 and (out / "front_MODEL1.csv").exists()
     assert json.loads((out / "manifest.json").read_text())["lod"] == 8
 

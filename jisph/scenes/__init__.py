@@ -39,12 +39,11 @@ def build_scene(name: str, model=None, **options) -> Scene:
 
     build = get_scene(name)
     params = inspect.signature(build).parameters
-    defaults = {}
+    kwargs = {}
     if model is not None:
-        defaults["h_over_dx"] = model.h_over_dx
+        kwargs["h_over_dx"] = model.h_over_dx
         if "courant" in params:
-            defaults["courant"] = model.courant
-    kwargs = dict(defaults)
+            kwargs["courant"] = model.courant
     for k, v in options.items():
         if v is None:
             continue
