@@ -34,6 +34,7 @@ from jisph.results import (
 from jisph.rollout import Executables, build_step, rollout
 from jisph.scenes.builder import Scene
 from jisph.state import Kind, Particles, SimState, StepInfo
+from jisph.step import resolve_preconditioner
 from jisph.timecontrol import dt_floor, finished
 
 __all__ = ["DTYPES", "CGWarning", "RunResult", "Simulation", "SimulationError",
@@ -386,6 +387,8 @@ class Simulation:
                 "cg_tol": ph.cg_tol,
                 "cg_maxiter": ph.cg_maxiter,
                 "cg_preconditioner": ph.cg_preconditioner,
+                "cg_preconditioner_used": resolve_preconditioner(ph.cg_preconditioner, s.n),
+                "cg_coarse_cell": ph.cg_coarse_cell,
                 "cg_warm_start": ph.cg_warm_start,
                 "gravity": s.config.get("gravity"),
             },

@@ -86,7 +86,7 @@ def _same_statics(a: Scene, b: Scene) -> str | None:
         return "domain (lower/upper) differs"
     pa, pb = a.physics, b.physics
     for name in ("dx", "rho0", "nu", "dt", "dt_max", "cg_tol", "cg_maxiter", "cg_preconditioner",
-                 "cg_warm_start"):
+                 "cg_coarse_cell", "cg_warm_start"):
         if getattr(pa, name) != getattr(pb, name):
             return f"physics.{name} differs"
     if a.config.get("gravity") != b.config.get("gravity"):

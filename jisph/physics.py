@@ -13,7 +13,7 @@ from typing import NamedTuple
 from jax import Array
 
 #: the PCG preconditioners (Physics.cg_preconditioner)
-PRECONDITIONERS = ("jacobi", "none")
+PRECONDITIONERS = ("auto", "jacobi", "two-level", "none")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -24,8 +24,11 @@ class Physics:
     [m²/s] (0 switches viscosity off); gravity: t [s] → body-force vector (2,) [m/s²], or
     None for none; dt: fixed step [s] or None for the adaptive one; dt_max: cap on the
     adaptive step [s]; cg_tol: PCG relative residual (None: 1e-8 in float64, 1e-6 in float32);
-    cg_maxiter: PCG iteration cap; cg_preconditioner: ``"jacobi"`` (default) or ``"none"``
-    (plain CG, for comparison); cg_warm_start: start PCG from the previous step's pressure
+    cg_maxiter: PCG iteration cap; cg_preconditioner: ``"auto"`` (default: two-level from
+    jisph.step.TWO_LEVEL_MIN_PARTICLES = 10 000 particles, Jacobi below), ``"jacobi"``,
+    ``"two-level"`` (Jacobi plus a coarse correction on a background grid, docs/method.md
+    §5.5) or ``"none"`` (plain CG, for comparison); cg_coarse_cell: the two-level grid's cell
+    side in units of dx (≥ 2); cg_warm_start: start PCG from the previous step's pressure
     (default) or from 0 (docs/method.md §5.5).
     """
 
@@ -37,7 +40,8 @@ class Physics:
     dt_max: float = math.inf
     cg_tol: float | None = None
     cg_maxiter: int = 5000
-    cg_preconditioner: str = "jacobi"
+    cg_preconditioner: str = "auto"
+    cg_coarse_cell: float = 8.0
     cg_warm_start: bool = True
 
     def __post_init__(self):
@@ -53,6 +57,9 @@ class Physics:
             raise ValueError(f"dt_max = {self.dt_max} must be > 0 (seconds)")
         if self.cg_maxiter < 1:
             raise ValueError(f"cg_maxiter = {self.cg_maxiter} must be >= 1")
+        if not 2.0 <= self.cg_coarse_cell <= 64.0:
+            raise ValueError(f"cg_coarse_cell = {self.cg_coarse_cell} must be in [2, 64] "
+                             "(cell side in units of dx)")
         if self.cg_preconditioner not in PRECONDITIONERS:
             raise ValueError(f"cg_preconditioner = {self.cg_preconditioner!r} is not one of "
                              f"{', '.join(PRECONDITIONERS)}")

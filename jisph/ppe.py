@@ -4,7 +4,8 @@
 Unknowns are fluid and wall particles that are not on the free surface. Surface particles
 are Dirichlet p = 0 and drop out of interior rows; dummies are not part of the system and get
 a hydrostatic extrapolation after the solve. The operator K = −A is symmetric positive
-definite after the Dirichlet elimination, so Jacobi-preconditioned CG applies. The solve is
+definite after the Dirichlet elimination, so preconditioned CG applies (Jacobi, or the
+two-level cycle of :mod:`jisph.coarse`). The solve is
 wrapped in ``lax.custom_linear_solve``: its derivative is another (transposed) solve, never
 an unrolled loop.
 
@@ -24,9 +25,12 @@ import jax
 import jax.numpy as jnp
 from jax import Array, lax
 
+from jisph import coarse as cs
 from jisph.operators import gather
-from jisph.physics import PRECONDITIONERS
 from jisph.state import Kind
+
+#: what :func:`solve` takes (``Physics.cg_preconditioner="auto"`` is resolved by the step)
+SOLVE_PRECONDITIONERS = ("jacobi", "two-level", "none")
 
 
 class SolveInfo(NamedTuple):
@@ -194,14 +198,14 @@ def expand_solution(sys: System, x: Array, offset: Array) -> Array:
     return _expand(sys, x) + offset
 
 
-def pcg(matvec, b: Array, x0: Array, diag: Array, *, tol: float, maxiter: int):
-    """Jacobi-preconditioned conjugate gradients; stops at ‖r‖ ≤ tol‖b‖ or maxiter."""
+def pcg(matvec, b: Array, x0: Array, precond, *, tol: float, maxiter: int):
+    """Preconditioned conjugate gradients (``precond``: r ↦ M⁻¹r, symmetric positive
+    definite); stops at ‖r‖ ≤ tol‖b‖ or maxiter."""
     bnorm = jnp.sqrt(jnp.vdot(b, b))
     tiny = jnp.finfo(b.dtype).tiny
     thresh = tol * jnp.maximum(bnorm, tiny)
-    dinv = jnp.where(diag != 0, 1.0 / diag, 1.0)
     r = b - matvec(x0)
-    z = dinv * r
+    z = precond(r)
     state = (x0, r, z, jnp.vdot(r, z), jnp.asarray(0, jnp.int32))
 
     def cond(s):
@@ -215,7 +219,7 @@ def pcg(matvec, b: Array, x0: Array, diag: Array, *, tol: float, maxiter: int):
         alpha = rz / jnp.where(pap != 0, pap, tiny)
         x = x + alpha * p_dir
         r = r - alpha * ap
-        z = dinv * r
+        z = precond(r)
         rz_new = jnp.vdot(r, z)
         p_dir = z + (rz_new / jnp.where(rz != 0, rz, tiny)) * p_dir
         return x, r, p_dir, rz_new, k + 1
@@ -226,20 +230,39 @@ def pcg(matvec, b: Array, x0: Array, diag: Array, *, tol: float, maxiter: int):
                         isolated=jnp.asarray(0, jnp.int32))
 
 
+def two_level(sys: System, comp: Components, matvec, dinv: Array, cells: Array,
+              grid: cs.CoarseGrid, *, sweeps: int = 0):
+    """The two-level preconditioner of ``sys`` (docs/method.md §5.5): aggregates are the
+    unknowns of each cell of ``grid`` (``cells`` (N,), each particle's cell), the isolated
+    sets of ``comp`` left to the smoother."""
+    n = sys.unknown.shape[0]
+    owner = sys.group if sys.lump else jnp.arange(n)
+    include = sys.unknown & ~comp.isolated
+    row = cs.aggregate(cells, include, grid.capacity, grid.n_cells)
+    slot = row[owner] if sys.lump else row
+    ac = cs.coarse_operator(sys.a, sys.j, slot, row, grid.capacity, sys.mirror)
+    agg = cs.Aggregation(row=row, factor=cs.factor(lax.stop_gradient(ac)),
+                         capacity=grid.capacity)
+    return cs.v_cycle(matvec, dinv, agg, sweeps=sweeps)
+
+
 def solve(sys: System, source: Array, offset: Array, x0: Array, *, tol: float, maxiter: int,
           mean_of: Array | None = None, preconditioner: str = "jacobi",
-          warm_start: bool = True):
+          warm_start: bool = True, coarse: tuple[Array, cs.CoarseGrid] | None = None,
+          sweeps: int = 0):
     """Pressure for the PPE Σ_j a_ij (p_j − p_i) = S_i, warm-started from x0 (or from 0 with
-    ``warm_start=False``); ``preconditioner``: ``"jacobi"`` or ``"none"``.
+    ``warm_start=False``); ``preconditioner``: ``"jacobi"``, ``"two-level"`` (needs
+    ``coarse`` = (each particle's cell (N,), the grid); additive with ``sweeps=0``, else a
+    V-cycle with ``sweeps`` Jacobi sweeps either side of the coarse correction) or ``"none"``.
 
     offset: the dummies' c_d (zero elsewhere). Differentiated implicitly: the derivative of
     the solve is a second PCG solve with the (symmetric) operator. A set of unknowns that no
     Dirichlet row reaches keeps the mean pressure it had in x0 (docs/method.md §5.6), over its
     members that are ``mean_of`` (N,) bool (e.g. the fluid; None: all of them).
     """
-    if preconditioner not in PRECONDITIONERS:
+    if preconditioner not in SOLVE_PRECONDITIONERS:
         raise ValueError(f"preconditioner = {preconditioner!r} is not one of "
-                         f"{', '.join(PRECONDITIONERS)}")
+                         f"{', '.join(SOLVE_PRECONDITIONERS)}")
     comp = isolated_components(sys)
     matvec, diag = make_operator(sys, comp)
     rhs = reduce_rhs(sys, source, offset)
@@ -247,13 +270,27 @@ def solve(sys: System, source: Array, offset: Array, x0: Array, *, tol: float, m
     x0 = lax.stop_gradient(jnp.where(sys.unknown, x0, 0.0))
     previous_mean = _component_mean(comp, x0, mean_of)
     x_start = x0 if warm_start else jnp.zeros_like(x0)
-    diag_c = lax.stop_gradient(diag if preconditioner == "jacobi" else jnp.ones_like(diag))
+    diag_c = lax.stop_gradient(diag if preconditioner != "none" else jnp.ones_like(diag))
+    dinv = jnp.where(diag_c != 0, 1.0 / diag_c, 1.0)
+    if preconditioner == "two-level":
+        if coarse is None:
+            raise ValueError('preconditioner = "two-level" needs coarse = (cells, grid)')
+        if sweeps < 0:
+            raise ValueError(f"sweeps = {sweeps} must be >= 0")
+        # the preconditioner is a constant of the solve: its derivative is the operator's alone
+        frozen = sys._replace(a=lax.stop_gradient(sys.a), mirror=None if sys.mirror is None
+                              else lax.stop_gradient(sys.mirror))
+        precond = two_level(frozen, comp, make_operator(frozen, comp)[0], dinv, coarse[0],
+                            coarse[1], sweeps=sweeps)
+    else:
+        def precond(r):
+            return dinv * r
 
     def fwd_solve(mv, b):
-        return pcg(mv, b, x_start, diag_c, tol=tol, maxiter=maxiter)
+        return pcg(mv, b, x_start, precond, tol=tol, maxiter=maxiter)
 
     def adj_solve(mv, b):
-        return pcg(mv, b, jnp.zeros_like(b), diag_c, tol=tol, maxiter=maxiter)
+        return pcg(mv, b, jnp.zeros_like(b), precond, tol=tol, maxiter=maxiter)
 
     x, info = lax.custom_linear_solve(
         matvec, rhs, fwd_solve, adj_solve, symmetric=True, has_aux=True

@@ -17,8 +17,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax_md.partition import PEC
 
+from jisph import coarse, ppe, rigid
 from jisph import operators as ops
-from jisph import ppe, rigid
 from jisph import stages as sg
 from jisph import timecontrol as tc
 from jisph.kernel import lattice_sums
@@ -31,8 +31,20 @@ from jisph.transforms import dynamic_stabilizer
 from jisph.transforms.shifting import particle_shift
 
 PACK_MIN_PARTICLES = 4000
+#: ``cg_preconditioner="auto"`` is two-level from this many particles (below, the coarse
+#: set-up costs more than the iterations it saves; docs/method.md §5.5)
+TWO_LEVEL_MIN_PARTICLES = 10_000
 
-__all__ = ["FLUID_QUANTITIES", "PACK_MIN_PARTICLES", "Physics", "Probe", "make_step"]
+__all__ = ["FLUID_QUANTITIES", "PACK_MIN_PARTICLES", "TWO_LEVEL_MIN_PARTICLES", "Physics",
+           "Probe", "make_step", "resolve_preconditioner"]
+
+
+def resolve_preconditioner(name: str, n_particles: int) -> str:
+    """The preconditioner ``name`` stands for in a scene of ``n_particles`` (``"auto"``:
+    two-level from TWO_LEVEL_MIN_PARTICLES on, Jacobi below)."""
+    if name != "auto":
+        return name
+    return "two-level" if n_particles >= TWO_LEVEL_MIN_PARTICLES else "jacobi"
 
 
 def _default_tol(dtype) -> float:
@@ -86,6 +98,12 @@ def make_step(
     reach = search.cutoff + search.skin
     if pack_pairs is None:
         pack_pairs = len(lay.kind) >= PACK_MIN_PARTICLES
+    n_ppe = int(np.sum(np.asarray(lay.in_ppe)))
+    preconditioner = resolve_preconditioner(physics.cg_preconditioner, len(lay.kind))
+    grid = None
+    if preconditioner == "two-level":
+        grid = coarse.coarse_grid(search.origin, search.box, cell=physics.cg_coarse_cell * dx,
+                                  n_ppe=n_ppe, dx=dx)
 
     def body_force(t):
         if gravity is None:
@@ -141,8 +159,9 @@ def make_step(
                                       mode=model.wall_continuation)
             offset = jnp.where(wc.dry, sg.continue_pressure(wc, pr, pn.p, r_star, lay), offset)
         p_new, info = ppe.solve(system, source, offset, pn.p, tol=tol, maxiter=physics.cg_maxiter,
-                                mean_of=lay.fluid, preconditioner=physics.cg_preconditioner,
-                                warm_start=physics.cg_warm_start)
+                                mean_of=lay.fluid, preconditioner=preconditioner,
+                                warm_start=physics.cg_warm_start,
+                                coarse=None if grid is None else (grid.cells(r_star), grid))
         if model.clamp_negative:
             p_new = jnp.maximum(p_new, 0.0)
         return p_new, info, wc, near

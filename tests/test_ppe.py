@@ -190,3 +190,104 @@ def test_implicit_derivative_matches_finite_difference():
     fd1 = (probe(1.0, 1 + eps) - probe(1.0, 1 - eps)) / (2 * eps)
     assert float(g[0]) == pytest.approx(float(fd0), rel=1e-6)
     assert float(g[1]) == pytest.approx(float(fd1), rel=1e-6)
+
+
+def _grid_for(r, dx, cell):
+    from jisph import coarse
+
+    lo = r.min(0)
+    grid = coarse.coarse_grid(lo, r.max(0) - lo + dx, cell=cell * dx, n_ppe=len(r), dx=dx)
+    return grid.cells(jnp.asarray(r)), grid
+
+
+def test_the_coarse_operator_is_the_galerkin_product():
+    """A_c = R K Rᵀ exactly, lumped dummies included, assembled from the pair weights."""
+    from jisph import coarse
+
+    n = 10
+    r, system, *_ = manufactured(n, lattice_kappa())
+    cells, grid = _grid_for(r, 1.0 / n, 3.0)
+    matvec, _ = ppe.make_operator(system)
+    k = np.asarray(jax.vmap(matvec)(jnp.eye(len(r)))).T
+    row = np.asarray(coarse.aggregate(cells, system.unknown, grid.capacity, grid.n_cells))
+    nc = grid.capacity
+    rmat = np.zeros((nc, len(r)))
+    live = row < nc
+    rmat[row[live], np.flatnonzero(live)] = 1.0
+    ref = rmat @ k @ rmat.T
+    empty = rmat.sum(1) == 0
+    ref[empty, empty] = 1.0
+    slot = jnp.asarray(row)[system.group]
+    ac = np.asarray(coarse.coarse_operator(system.a, system.j, slot, jnp.asarray(row), nc))
+    assert live.sum() == int(np.asarray(system.unknown).sum())  # every unknown aggregated
+    np.testing.assert_allclose(ac, ref, atol=1e-12 * np.abs(ref).max())
+    assert np.linalg.eigvalsh(ac).min() > 0
+
+
+@pytest.mark.parametrize("sweeps", [0, 1])
+def test_two_level_gives_the_jacobi_pressure_in_fewer_iterations(sweeps):
+    """Measured at n = 20 / 40 (cells of 4 dx): Jacobi 59 / 115 iterations, additive two-level
+    43 / 45, V(1,1) 20 / 21 (tests/test_ppe.py's problem; docs/method.md §5.5)."""
+    out = {}
+    for n in (20, 40):
+        r, system, source, offset, unknown, pe = manufactured(n, lattice_kappa())
+        coarse_in = _grid_for(r, 1.0 / n, 4.0)
+        p, info = ppe.solve(system, source, offset, jnp.zeros(len(r)), tol=1e-10, maxiter=5000)
+        p2, info2 = ppe.solve(system, source, offset, jnp.zeros(len(r)), tol=1e-10, maxiter=5000,
+                              preconditioner="two-level", coarse=coarse_in, sweeps=sweeps)
+        assert bool(info2.converged)
+        scale = float(jnp.max(jnp.abs(p)))
+        np.testing.assert_allclose(np.asarray(p2), np.asarray(p), atol=1e-8 * scale)
+        out[n] = int(info.iterations), int(info2.iterations)
+    for jac, two in out.values():
+        assert two < 0.8 * jac, out
+    # the Jacobi count doubles with n; the two-level one stays flat
+    assert out[40][1] <= 1.2 * out[20][1], out
+    with pytest.raises(ValueError, match="needs coarse"):
+        ppe.solve(system, source, offset, p, tol=1e-10, maxiter=5, preconditioner="two-level")
+
+
+def test_two_level_with_too_few_coarse_slots_still_converges():
+    """Cells past the capacity drop out of the coarse space: a weaker preconditioner, the same
+    answer."""
+    n = 20
+    r, system, source, offset, unknown, pe = manufactured(n, lattice_kappa())
+    cells, grid = _grid_for(r, 1.0 / n, 4.0)
+    p, _ = ppe.solve(system, source, offset, jnp.zeros(len(r)), tol=1e-10, maxiter=5000)
+    p2, info = ppe.solve(system, source, offset, jnp.zeros(len(r)), tol=1e-10, maxiter=5000,
+                         preconditioner="two-level", coarse=(cells, grid._replace(capacity=3)))
+    assert bool(info.converged)
+    np.testing.assert_allclose(np.asarray(p2), np.asarray(p), atol=1e-8 * float(jnp.max(p)))
+
+
+def test_two_level_implicit_derivative_is_jacobis():
+    n = 8
+    r, system, source, offset, unknown, pe = manufactured(n, lattice_kappa())
+    coarse_in = _grid_for(r, 1.0 / n, 3.0)
+
+    def probe(kappa_scale, pc):
+        sys2 = system._replace(a=system.a * kappa_scale)
+        p, _ = ppe.solve(sys2, source, offset, jnp.zeros(len(r)), tol=1e-13, maxiter=5000,
+                         preconditioner=pc, coarse=coarse_in)
+        return p[len(r) // 3]
+
+    g_j = jax.grad(probe)(1.0, "jacobi")
+    g_t = jax.grad(probe)(1.0, "two-level")
+    assert float(g_t) == pytest.approx(float(g_j), rel=1e-8)
+
+
+def test_two_level_under_vmap_is_each_members_solve():
+    """Ensembles vmap the step: the batched two-level solve equals the single ones."""
+    n = 10
+    r, system, source, offset, unknown, pe = manufactured(n, lattice_kappa())
+    coarse_in = _grid_for(r, 1.0 / n, 4.0)
+
+    def one(scale):
+        sys2 = system._replace(a=system.a * scale)
+        return ppe.solve(sys2, source, offset, jnp.zeros(len(r)), tol=1e-12, maxiter=5000,
+                         preconditioner="two-level", coarse=coarse_in)[0]
+
+    scales = jnp.asarray([0.5, 1.0, 2.0])
+    batch = np.asarray(jax.vmap(one)(scales))
+    for k, s in enumerate(scales):
+        np.testing.assert_allclose(batch[k], np.asarray(one(s)), atol=1e-10 * np.abs(batch).max())
