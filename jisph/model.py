@@ -60,6 +60,10 @@ class Model:
     ds: apply the Dynamic Stabilizer after the corrector (docs/method.md §8).
     alpha_ds: DS radius d_ij = alpha_ds (d_i + d_j)/2, in (0, 1).
     ds_direction: reference direction ê_ij, ``"pre_corrector"`` (default) or ``"velocity"``.
+    ds_width: 0 (default) for the paper's DS, a hard switch per pair; > 0 for its gradient mode
+        (docs/method.md §8): the pair shift δ·[δ > 0, r_ij < d_ij] becomes
+        w softplus(δ/w) σ((d_ij − r_ij)/w), w = ds_width·d_ij, smooth in α_ds and the positions.
+        In [0, 0.5).
     laplacian: PPE Laplacian variant (docs/method.md §5.3); kappa its factor for ``"hl"`` (None: the
         lattice-consistent value, kernel.consistent_kappa(h_over_dx) = 0.4727 at h = 1.3dx).
     beta: free surface where ρ* < beta·ρ0 (docs/method.md §6.1), in (0, 1).
@@ -135,6 +139,7 @@ class Model:
     ds: bool = False
     alpha_ds: float = 0.85
     ds_direction: str = "pre_corrector"
+    ds_width: float = 0.0
     laplacian: str = "hl"
     kappa: float | None = None
     beta: float = 0.97
@@ -169,6 +174,7 @@ class Model:
         _check_choice("wall_continuation", self.wall_continuation, WALL_CONTINUATIONS)
         _check_choice("body_reaction", self.body_reaction, BODY_REACTIONS)
         _check_range("alpha_ds", self.alpha_ds, 0.0, 1.0, lo_open=True, hi_open=True)
+        _check_range("ds_width", self.ds_width, 0.0, 0.5, hi_open=True)
         if self.kappa is not None:
             _check_range("kappa", self.kappa, 0.0, 2.0, lo_open=True)
         _check_range("beta", self.beta, 0.0, 1.0, lo_open=True, hi_open=True)

@@ -225,6 +225,7 @@ def make_step(
                 r_new, u_new, j=pr.j, r_ref=r_star, movable=lay.fluid,
                 rho_ref=jnp.full_like(rho_s, rho0), m=pn.m, d0=pn.d0, dt=dt,
                 alpha=params.alpha_ds, cutoff=2.0 * h, direction=model.ds_direction,
+                width=model.ds_width,
             )
             r_new, u_new, ds_frac = res.r, res.u, res.active_fraction
             if lay.has_body:  # the body takes the reaction of DS on the fluid next to it

@@ -156,3 +156,23 @@ def test_interpolated_probe_grad_finite():
                                jnp.ones(2, bool))[0]
 
     assert bool(jnp.all(jnp.isfinite(jax.grad(f)(r))))
+
+
+def test_ad_matches_a_wide_central_difference_through_the_smooth_ds():
+    """With DS's gradient mode (ds_width = 0.05) the loss has no kinks in α_ds: AD agrees with
+    a central difference 100× wider than the hard DS allows (ε = 1e-4), at α_ds = 0.85 itself,
+    over the same 50 steps."""
+    model = dataclasses.replace(MODEL3, ds_width=0.05)
+    sim = Simulation(small_tank(model), model)
+    loss = make_probe_loss(sim, sim.scene.theory["wall"], n_steps=N_STEPS, probe="wall",
+                           checkpoint_every=5)
+    vg = jax.jit(jax.value_and_grad(loss.fn, has_aux=True))
+    p = jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float64),
+                               model.with_values(alpha_ds=0.85))
+    (_, aux), g = vg(p)
+    assert bool(aux.cg_converged) and float(np.max(aux.ds_active_fraction)) > 0
+    fd4 = central_difference(lambda q: vg(q)[0][0], p, "alpha_ds", 1e-4)
+    fd5 = central_difference(lambda q: vg(q)[0][0], p, "alpha_ds", 1e-5)
+    ad = float(g.alpha_ds)
+    assert abs(fd4 - fd5) <= 1e-4 * abs(fd5), (fd4, fd5)  # no kink between the two
+    assert abs(ad - fd4) <= 1e-4 * abs(fd4), (ad, fd4, fd5)

@@ -288,6 +288,8 @@ def test_two_level_under_vmap_is_each_members_solve():
                          preconditioner="two-level", coarse=coarse_in)[0]
 
     scales = jnp.asarray([0.5, 1.0, 2.0])
-    batch = np.asarray(jax.vmap(one)(scales))
+    batch = np.asarray(jax.jit(jax.vmap(one))(scales))
+    single = jax.jit(one)
     for k, s in enumerate(scales):
-        np.testing.assert_allclose(batch[k], np.asarray(one(s)), atol=1e-10 * np.abs(batch).max())
+        np.testing.assert_allclose(batch[k], np.asarray(single(s)),
+                                   atol=1e-10 * np.abs(batch).max())

@@ -1,5 +1,6 @@
 """GC (docs/method.md §7) and DS (docs/method.md §8) as pure transforms."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -157,3 +158,49 @@ def test_ds_active_fraction_recorded_per_step():
     r = np.asarray(res.state.particles.r)
     bnd = scene.kind != Kind.FLUID
     assert np.array_equal(r[bnd], scene.r[bnd])
+
+
+def _cloud_ds(width, alpha=0.85, seed=7, n=60):
+    rng = np.random.default_rng(seed)
+    r = rng.uniform(0, 0.06, (n, 2))
+    r_star = r + rng.normal(0, 1e-4, (n, 2))
+    u = rng.normal(0, 0.1, (n, 2))
+    j, d = _pair_setup(r, 0.01)
+    return r, u, dynamic_stabilizer(
+        jnp.asarray(r), jnp.asarray(u), j=j, r_ref=jnp.asarray(r_star),
+        movable=jnp.ones(n, bool), rho_ref=jnp.full(n, RHO0), d0=d, dt=1e-3, alpha=alpha,
+        cutoff=0.026, width=width,
+    )
+
+
+def test_smooth_ds_tends_to_the_hard_switch():
+    """The gradient mode's displacement error against the hard DS falls with the width w
+    (measured on this cloud: 2.4e-4, 6.7e-6, 2.7e-7 m at w = 1e-1, 1e-2, 1e-3; the hard DS
+    moves a particle by up to 4.7e-3 m)."""
+    r, u, hard = _cloud_ds(0.0)
+    errs = []
+    for w in (1e-1, 1e-2, 1e-3):
+        _, _, soft = _cloud_ds(w)
+        errs.append(float(jnp.max(jnp.abs(soft.r - hard.r))))
+        # still a pairwise, momentum-conserving push
+        assert np.allclose(np.asarray(soft.u).sum(0), u.sum(0), rtol=0,
+                           atol=1e-12 * np.abs(np.asarray(soft.u)).sum())
+    assert float(jnp.max(jnp.abs(hard.r - r))) > 1e-4  # DS does act on this cloud
+    assert errs[0] > 5 * errs[1] > 25 * errs[2], errs
+    assert errs[2] < 1e-5
+
+
+def test_smooth_ds_is_differentiable_in_alpha():
+    """The hard switch's derivative in α jumps where a pair enters; the smooth one's is the
+    central difference (ε = 1e-4, wider than the kink spacing of the hard one)."""
+
+    def total(alpha, width):
+        return jnp.sum(_cloud_ds(width, alpha=alpha)[2].r[:, 0] ** 2)
+
+    for alpha in (0.8, 0.85, 0.9):
+        g = float(jax.grad(total)(alpha, 0.05))
+        eps = 1e-4
+        fd = float((total(alpha + eps, 0.05) - total(alpha - eps, 0.05)) / (2 * eps))
+        assert g == pytest.approx(fd, rel=1e-5, abs=1e-12)
+    with pytest.raises(ValueError, match="ds_width"):
+        jisph.Model(ds=True, ds_width=0.5)

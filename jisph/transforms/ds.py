@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 from jax import Array
 
@@ -50,6 +51,7 @@ def dynamic_stabilizer(
     cutoff: float,
     direction: str = "pre_corrector",
     m: Array | None = None,
+    width: float = 0.0,
 ) -> DSResult:
     """Push every pair closer than d_ij = α(d_i + d_j)/2 apart to exactly d_ij along ê_ij.
 
@@ -58,6 +60,9 @@ def dynamic_stabilizer(
     move (fluid); rho_ref: material density [kg/m³]; d0: initial spacing [m]; dt: step [s];
     cutoff: kernel support 2h [m], the pair set the active fraction is counted over;
     m: masses [kg/m], needed for the reaction on particles DS may not move.
+    width: 0 for the hard switch (a pair acts where δ > 0 and r_ij < d_ij); w > 0 for the
+    gradient mode, every pair inside ``cutoff`` shifted by w_ij softplus(δ/w_ij) σ((d_ij −
+    r_ij)/w_ij), w_ij = w·d_ij, which tends to the hard switch as w → 0 (docs/method.md §8).
     Applies a_i = −Σ_j Π_ij ê_ij as u += Δt a, r += Δt² a (docs/method.md §8, paper eq. 3–5).
     """
     n = r.shape[0]
@@ -89,7 +94,16 @@ def dynamic_stabilizer(
     rho_i = rho_ref[:, None]
     rho_j = gather(rho_ref, j)
     split = jnp.where(gather(movable, j), rho_j / (rho_i + rho_j), 1.0)
-    shift = jnp.where(active, split * delta, 0.0)
+    if width > 0:
+        # smooth in α and r: every pair in the support pushes, by ≈ δ well inside d_ij and by
+        # an exponentially small amount outside; the sigmoid stands for the hard test
+        # r_ij < d_ij (δ alone can be > 0 for a far pair that crossed ê after the corrector)
+        wij = width * scale
+        near = real & movable[:, None] & (dist < cutoff)
+        soft = wij * jax.nn.softplus(delta / wij) * jax.nn.sigmoid((dij - dist) / wij)
+        shift = jnp.where(near, split * soft, 0.0)
+    else:
+        shift = jnp.where(active, split * delta, 0.0)
     disp = -jnp.sum(shift[..., None] * e, axis=1)  # Δt² a_i
 
     n_pairs = jnp.sum(real & movable[:, None] & (dist < cutoff))
