@@ -63,7 +63,8 @@ class Model:
     ds_width: 0 (default) for the paper's DS, a hard switch per pair; > 0 for its gradient mode
         (docs/method.md §8): the pair shift δ·[δ > 0, r_ij < d_ij] becomes
         w softplus(δ/w) σ((d_ij − r_ij)/w), w = ds_width·d_ij, smooth in α_ds and the positions.
-        In [0, 0.5).
+        In [0, 0.5); keep it ≤ 0.02: from 0.05 the pairs at ordinary spacing add a spurious
+        repulsion (measured, docs/method.md §8).
     laplacian: PPE Laplacian variant (docs/method.md §5.3); kappa its factor for ``"hl"`` (None: the
         lattice-consistent value, kernel.consistent_kappa(h_over_dx) = 0.4727 at h = 1.3dx).
     beta: free surface where ρ* < beta·ρ0 (docs/method.md §6.1), in (0, 1).

@@ -158,11 +158,15 @@ def test_interpolated_probe_grad_finite():
     assert bool(jnp.all(jnp.isfinite(jax.grad(f)(r))))
 
 
-def test_ad_matches_a_wide_central_difference_through_the_smooth_ds():
-    """With DS's gradient mode (ds_width = 0.05) the loss has no kinks in α_ds: AD agrees with
-    a central difference 100× wider than the hard DS allows (ε = 1e-4), at α_ds = 0.85 itself,
-    over the same 50 steps."""
-    model = dataclasses.replace(MODEL3, ds_width=0.05)
+def test_ad_matches_a_wider_central_difference_through_the_smooth_ds():
+    """With DS's gradient mode (ds_width = 0.01: the irregular tanks' RMSE within 1.5 % of the
+    hard DS's with MODEL4, 12 % lower with MODEL3, docs/method.md §8) the loss is smooth at
+    α_ds = 0.85 itself on the scale
+    1e-5, where the hard DS's central difference straddles a kink (module docstring): AD agrees
+    with the ε = 1e-5 difference, which agrees with the ε = 1e-6 one, over the same 50 steps.
+    Measured: AD 7 815.42, FD 7 814.83 (ε = 1e-5) and 7 815.42 (1e-6); the hard DS at the same
+    point gives AD 6 765.0 against FD 8 700.1 and 8 640.5."""
+    model = dataclasses.replace(MODEL3, ds_width=0.01)
     sim = Simulation(small_tank(model), model)
     loss = make_probe_loss(sim, sim.scene.theory["wall"], n_steps=N_STEPS, probe="wall",
                            checkpoint_every=5)
@@ -171,8 +175,8 @@ def test_ad_matches_a_wide_central_difference_through_the_smooth_ds():
                                model.with_values(alpha_ds=0.85))
     (_, aux), g = vg(p)
     assert bool(aux.cg_converged) and float(np.max(aux.ds_active_fraction)) > 0
-    fd4 = central_difference(lambda q: vg(q)[0][0], p, "alpha_ds", 1e-4)
     fd5 = central_difference(lambda q: vg(q)[0][0], p, "alpha_ds", 1e-5)
+    fd6 = central_difference(lambda q: vg(q)[0][0], p, "alpha_ds", 1e-6)
     ad = float(g.alpha_ds)
-    assert abs(fd4 - fd5) <= 1e-4 * abs(fd5), (fd4, fd5)  # no kink between the two
-    assert abs(ad - fd4) <= 1e-4 * abs(fd4), (ad, fd4, fd5)
+    assert abs(fd5 - fd6) <= 1e-4 * abs(fd6), (fd5, fd6)  # no kink between the two
+    assert abs(ad - fd5) <= 1e-4 * abs(fd5), (ad, fd5, fd6)
