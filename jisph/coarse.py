@@ -4,10 +4,11 @@
 The unknowns of each grid cell form one aggregate. The coarse operator is the exact Galerkin
 product A_c = R K Rᵀ of the reduced PPE operator K, with R the aggregates' indicator rows; it is
 assembled from the Laplacian's pair weights (no extra matvec) into a dense matrix over the
-occupied cells and factored once per solve. One application is a symmetric V(ν, ν) cycle:
-ν damped-Jacobi sweeps, the coarse correction Rᵀ A_c⁻¹ R on the residual, ν sweeps again. With
-a Galerkin coarse operator and a convergent smoother that is a symmetric positive-definite
-preconditioner, so CG's requirements hold.
+occupied cells and factored once per solve. One application is, by default, the additive
+ωD⁻¹r + Rᵀ A_c⁻¹ R r (no matvec: the sum of a positive-definite and a semi-definite term), or
+a symmetric V(ν, ν) cycle: ν damped-Jacobi sweeps, the coarse correction on the residual, ν
+sweeps again (2ν matvecs; with a Galerkin coarse operator and a convergent smoother also
+symmetric positive definite). Either keeps CG's requirements.
 
 The occupied cells are numbered at every solve (their count changes as the fluid moves) into
 a fixed number of coarse slots, ``capacity``; cells beyond it are left out of the coarse space,
