@@ -40,7 +40,7 @@ def run_one(scene, model, dtype, steps, preconditioner, cell):
     first = sim.run(steps * dt, progress=False, chunk_steps=steps)
     res = sim.run(2 * steps * dt, progress=False, chunk_steps=steps, state=first.state)
     return (float(np.mean(res.info["cg_iters"])), res.wall_seconds / res.steps,
-            first.compile_seconds, np.asarray(res.state.particles.p), res.steps)
+            first.compile_seconds, np.asarray(res.state.particles.p), res.steps, sim)
 
 
 def plot(rows: list[dict], out: Path, dtype: str) -> None:
@@ -112,13 +112,13 @@ def main(argv=None) -> None:
         ref = None
         for pc, cell in [("jacobi", 4.0)] + [("two-level", float(c))
                                               for c in args.cells.split(",")]:
-            it, wall, comp, p, n_steps = run_one(sc, model, args.dtype, args.steps, pc, cell)
+            it, wall, comp, p, n_steps, sim = run_one(sc, model, args.dtype, args.steps, pc,
+                                                      cell)
             if ref is None:
                 ref = p
             dp = float(np.max(np.abs(p - ref)) / (sc.physics.rho0 * 9.81 * depth))
             cap = ""
             if pc == "two-level":
-                sim = jisph.Simulation(sc, model, dtype=args.dtype)
                 cap = coarse_grid(sim.search.origin, sim.search.box, cell=cell * dx,
                                   n_ppe=int(np.sum(sc.kind != Kind.DUMMY)), dx=dx).capacity
             row = {"tank": name, "n": sc.n, "dx": dx, "dtype": args.dtype, "preconditioner": pc,

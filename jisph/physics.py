@@ -12,8 +12,10 @@ from typing import NamedTuple
 
 from jax import Array
 
-#: the PCG preconditioners (Physics.cg_preconditioner)
-PRECONDITIONERS = ("auto", "jacobi", "two-level", "none")
+#: the preconditioners jisph.ppe.solve takes
+SOLVE_PRECONDITIONERS = ("jacobi", "two-level", "none")
+#: Physics.cg_preconditioner: one of those, or "auto" (resolved by the step from the size)
+PRECONDITIONERS = ("auto", *SOLVE_PRECONDITIONERS)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -27,10 +27,8 @@ from jax import Array, lax
 
 from jisph import coarse as cs
 from jisph.operators import gather
+from jisph.physics import SOLVE_PRECONDITIONERS
 from jisph.state import Kind
-
-#: what :func:`solve` takes (``Physics.cg_preconditioner="auto"`` is resolved by the step)
-SOLVE_PRECONDITIONERS = ("jacobi", "two-level", "none")
 
 
 class SolveInfo(NamedTuple):
@@ -235,11 +233,9 @@ def two_level(sys: System, comp: Components, matvec, dinv: Array, cells: Array,
     """The two-level preconditioner of ``sys`` (docs/method.md §5.5): aggregates are the
     unknowns of each cell of ``grid`` (``cells`` (N,), each particle's cell), the isolated
     sets of ``comp`` left to the smoother."""
-    n = sys.unknown.shape[0]
-    owner = sys.group if sys.lump else jnp.arange(n)
     include = sys.unknown & ~comp.isolated
     row = cs.aggregate(cells, include, grid.capacity, grid.n_cells)
-    slot = row[owner] if sys.lump else row
+    slot = row[sys.group] if sys.lump else row  # a lumped dummy sits in its wall row's slot
     ac = cs.coarse_operator(sys.a, sys.j, slot, row, grid.capacity, sys.mirror)
     agg = cs.Aggregation(row=row, factor=cs.factor(lax.stop_gradient(ac)),
                          capacity=grid.capacity)
@@ -278,10 +274,8 @@ def solve(sys: System, source: Array, offset: Array, x0: Array, *, tol: float, m
         if sweeps < 0:
             raise ValueError(f"sweeps = {sweeps} must be >= 0")
         # the preconditioner is a constant of the solve: its derivative is the operator's alone
-        frozen = sys._replace(a=lax.stop_gradient(sys.a), mirror=None if sys.mirror is None
-                              else lax.stop_gradient(sys.mirror))
-        precond = two_level(frozen, comp, make_operator(frozen, comp)[0], dinv, coarse[0],
-                            coarse[1], sweeps=sweeps)
+        precond = two_level(sys, comp, lambda x: lax.stop_gradient(matvec(x)), dinv,
+                            coarse[0], coarse[1], sweeps=sweeps)
     else:
         def precond(r):
             return dinv * r
