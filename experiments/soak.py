@@ -98,17 +98,19 @@ class _Series(Observer):
 
 
 def soak(scene_name: str, *, steps: int, dtype: str, model_name: str, coarse: bool,
-         chunk_steps: int = 200) -> dict:
-    """One soak run; returns its row of soak.csv (plus the probe series under "_series")."""
+         chunk_steps: int = 200, hydro_width: float = 1.0, dam_lod: int = 40) -> dict:
+    """One soak run; returns its row of soak.csv (plus the probe series under "_series").
+    coarse: the CI-sized scenes; otherwise the still tank is ``hydro_width`` [m] wide, 0.1 m
+    deep at dx = 5 mm and the dam break's dx is a/``dam_lod``."""
     model = jisph.get_model(model_name)
     if scene_name == "hydrostatic":
-        kw = dict(dx=0.02, width=0.2, depth=0.1) if coarse else dict(dx=0.005, width=1.0,
+        kw = dict(dx=0.02, width=0.2, depth=0.1) if coarse else dict(dx=0.005, width=hydro_width,
                                                                     depth=0.1)
         scene = hydrostatic.build(h_over_dx=model.h_over_dx, **kw)
         depth, probe = kw["depth"], "bottom"
     else:
         # the spray rises high above the walls after the run-up: give the search box 3a of room
-        scene = dam_break.build(h_over_dx=model.h_over_dx, dx=0.146 / 10 if coarse else None,
+        scene = dam_break.build(h_over_dx=model.h_over_dx, dx=0.146 / (10 if coarse else dam_lod),
                                 headroom=3 * 0.146)
         depth, probe = None, None
     sim = jisph.Simulation(scene, model, dtype=dtype)
@@ -158,11 +160,18 @@ def main() -> None:
     p.add_argument("--model", default="MODEL4", help="preset (default MODEL4)")
     p.add_argument("--coarse", action="store_true",
                    help="dx = 2 cm still tank 0.2 m wide, dam break at a/10 (CI-sized)")
+    p.add_argument("--hydro-width", type=float, default=1.0,
+                   help="still tank's width [m] at dx = 5 mm, 0.1 m deep (default 1.0)")
+    p.add_argument("--dam-lod", type=int, default=40, help="dam break's a/dx (default 40)")
     p.add_argument("--out", default="experiments/out/soak")
     args = p.parse_args()
     for name, n in (("hydro-steps", args.hydro_steps), ("dam-steps", args.dam_steps)):
         if n < 0:
             raise SystemExit(f"--{name} = {n} must be >= 0")
+    if not 0.05 <= args.hydro_width <= 10:
+        raise SystemExit(f"--hydro-width = {args.hydro_width} must be in [0.05, 10] (metres)")
+    if not 10 <= args.dam_lod <= 400:
+        raise SystemExit(f"--dam-lod = {args.dam_lod} must be in [10, 400]")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
@@ -171,7 +180,7 @@ def main() -> None:
             continue
         for dtype in args.dtypes.split(","):
             row = soak(scene_name, steps=steps, dtype=dtype, model_name=args.model,
-                       coarse=args.coarse)
+                       coarse=args.coarse, hydro_width=args.hydro_width, dam_lod=args.dam_lod)
             rows.append(row)
             print(f"{scene_name} {dtype} ({row['n_particles']} particles): {row['steps']} steps "
                   f"to t = {row['t_reached']:.4g} s, {row['outcome']}; fluid "
@@ -180,10 +189,10 @@ def main() -> None:
                   f"drift {row['pressure_drift_of_rho_g_h']:.2e} ρgH, max speed "
                   f"{row['max_speed']:.3g} m/s, up to {row['max_fluid_pieces']} fluid pieces and "
                   f"{row['max_isolated']} with no surface ({row['wall_s']:.0f} s)", flush=True)
-    with open(out / "soak.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
-        w.writeheader()
-        w.writerows(rows)
+            with open(out / "soak.csv", "w", newline="") as f:  # after every run: long soaks
+                w = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
+                w.writeheader()
+                w.writerows(rows)
     import matplotlib
 
     matplotlib.use("Agg")
