@@ -1,7 +1,8 @@
 """How far AD gradients through the solver agree with central differences, vs the horizon.
 
 Scene: oscillating gravity CASE4 (irregular, ε = 0.1), small tank (0.2 m × 0.05 m at dx = 1 cm,
-224 particles), MODEL3, fixed dt = 0.5 ms, float64, PCG tolerance 1e-12. Loss over a
+224 particles), MODEL3 (``--model``; ``--ds-width`` w > 0 for DS's gradient mode), fixed
+dt = 0.5 ms, float64, PCG tolerance 1e-12. Loss over a
 horizon of n steps: the mean squared error [Pa²] of the bottom-centre wall pressure against
 the hydrostatic theory over those n steps.
 For each n, dL/dα_ds and dL/dκ by AD (one reverse pass through the scan with per-step
@@ -18,7 +19,8 @@ Outputs in ``--out`` (default experiments/out/grad_horizon):
   the DS active fraction (mean over the horizon), and ``smooth`` (FD(1e-6) ≈ FD(1e-7) to 1e-4);
 - ``grad_memory.csv``: compiled temporary memory [bytes] of the value-and-grad for
   checkpoint_every = 0 (no remat), 1 (each step) and ≈√n (blocks), per rollout length;
-- ``loss_landscape.csv``: L(α) on a fine grid around α = 0.85 at the longest horizon (kinks);
+- ``loss_landscape.csv``: L(α) on a fine grid around the preset's α_ds at the longest
+  horizon (kinks);
 - ``grad_horizon.png``: |AD − FD|/|FD| vs horizon for each ε, and the landscape.
 
 Usage::
@@ -26,6 +28,7 @@ Usage::
     python experiments/grad_horizon.py --quick   # horizons 5..50, memory at 25 and 50 steps
     python experiments/grad_horizon.py           # horizons 5..400 (0.2 s = 5 periods), memory
                                                  # at 25..200 steps (~30 min on 2 CPU cores)
+    python experiments/grad_horizon.py --model MODEL4 --ds-width 0.01 --horizons 100,250,500,1000
 """
 
 from __future__ import annotations
@@ -49,17 +52,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from jisph.driver import Simulation  # noqa: E402
 from jisph.grad import build_step, rollout, step_times  # noqa: E402
-from jisph.model import MODEL3  # noqa: E402
+from jisph.model import get_model  # noqa: E402
 from jisph.scenes import oscillating_gravity as og  # noqa: E402
 
 EPS = (1e-4, 1e-5, 1e-6, 1e-7)
 FIELDS = ("alpha_ds", "kappa")
 
 
-def make_sim(dt: float) -> Simulation:
-    sc = og.build(h_over_dx=MODEL3.h_over_dx, case="CASE4", dx=0.01, width=0.2, depth=0.05, dt=dt)
+def make_sim(dt: float, model_name: str = "MODEL3", ds_width: float = 0.0) -> Simulation:
+    model = dataclasses.replace(get_model(model_name), ds_width=ds_width)
+    sc = og.build(h_over_dx=model.h_over_dx, case="CASE4", dx=0.01, width=0.2, depth=0.05, dt=dt)
     sc = dataclasses.replace(sc, physics=dataclasses.replace(sc.physics, cg_tol=1e-12))
-    return Simulation(sc, MODEL3)
+    return Simulation(sc, model)
 
 
 def weighted_loss(sim: Simulation, n_max: int, checkpoint_every: int = 1):
@@ -77,8 +81,8 @@ def weighted_loss(sim: Simulation, n_max: int, checkpoint_every: int = 1):
     return loss
 
 
-def params_at(**kw):
-    p = MODEL3.with_values(**kw)
+def params_at(sim, **kw):
+    p = sim.model.with_values(**kw)
     return jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float64), p)
 
 
@@ -87,7 +91,7 @@ def horizon_study(sim, horizons, out: Path):
     loss = weighted_loss(sim, n_max)
     vg = jax.jit(jax.value_and_grad(loss, has_aux=True))
     fwd = jax.jit(loss)
-    p0 = params_at()
+    p0 = params_at(sim)
     rows = []
     t0 = time.perf_counter()
     for n in horizons:
@@ -118,7 +122,8 @@ def horizon_study(sim, horizons, out: Path):
         wr.writerows(rows)
     # landscape at the longest horizon: kinks where DS pairs switch
     w = jnp.full((n_max,), 1.0 / n_max, jnp.float64)
-    alphas = 0.85 + np.linspace(-5e-5, 5e-5, 51)
+    a0 = float(p0.alpha_ds)
+    alphas = a0 + np.linspace(-5e-5, 5e-5, 51)
     land = [float(fwd(p0._replace(alpha_ds=jnp.asarray(a)), w)[0]) for a in alphas]
     np.savetxt(out / "loss_landscape.csv", np.column_stack([alphas, land]), delimiter=",",
                header="alpha_ds,loss_pa2", comments="")
@@ -127,7 +132,7 @@ def horizon_study(sim, horizons, out: Path):
 
 def memory_study(sim, lengths, out: Path):
     rows = []
-    p0 = params_at()
+    p0 = params_at(sim)
     for n in lengths:
         w = jnp.full((n,), 1.0 / n, jnp.float64)
         for k in (0, 1, max(2, int(round(math.sqrt(n))))):
@@ -165,9 +170,10 @@ def plot(rows, landscape, mem_rows, out: Path):
               title="AD vs central differences")
     ax[0].legend(fontsize=7, ncol=2)
     a, l_ = landscape
-    ax[1].plot((a - 0.85) * 1e6, l_, ".-")
-    ax[1].set(xlabel="α_ds − 0.85  [1e-6]", ylabel="loss [Pa²]",
-              title=f"loss near α = 0.85, {max(r['horizon'] for r in rows)} steps")
+    a0 = a[len(a) // 2]
+    ax[1].plot((a - a0) * 1e6, l_, ".-")
+    ax[1].set(xlabel=f"α_ds − {a0:.3g}  [1e-6]", ylabel="loss [Pa²]",
+              title=f"loss near α = {a0:.3g}, {max(r['horizon'] for r in rows)} steps")
     groups = {"no remat": 0, "each step": 1, "blocks of ≈√n": 2}
     for label, g in groups.items():
         rr = [r for r in mem_rows if min(r["checkpoint_every"], 2) == g]
@@ -187,13 +193,25 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="horizons up to 50 steps")
     ap.add_argument("--out", default="experiments/out/grad_horizon")
     ap.add_argument("--dt", type=float, default=5e-4, help="fixed time step [s]")
+    ap.add_argument("--model", default="MODEL3", help="preset with DS (default MODEL3)")
+    ap.add_argument("--ds-width", type=float, default=0.0,
+                    help="DS's gradient-mode width w (docs/method.md §8); 0: the hard switch")
+    ap.add_argument("--horizons", default=None,
+                    help="comma-separated horizons in steps (default 5..400, quick 5..50)")
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     horizons = [5, 10, 20, 50] if args.quick else [5, 10, 20, 50, 100, 200, 400]
-    lengths = [25, 50] if args.quick else [25, 50, 100, 200]
-    sim = make_sim(args.dt)
-    print(sim.scene.summary(), f"dt = {args.dt} s, float64, MODEL3")
+    if args.horizons:
+        horizons = sorted(int(v) for v in args.horizons.split(","))
+        if horizons[0] < 1:
+            raise SystemExit(f"--horizons must be >= 1 step (got {horizons[0]})")
+    lengths = [25, 50] if args.quick else sorted({25, 50, 100, 200, max(horizons)})
+    sim = make_sim(args.dt, args.model, args.ds_width)
+    if not sim.model.ds:
+        raise SystemExit(f"--model {args.model} has no DS: α_ds has no effect")
+    print(sim.scene.summary(), f"dt = {args.dt} s, float64, {args.model}, "
+          f"ds_width = {args.ds_width}")
     t0 = time.perf_counter()
     rows, landscape = horizon_study(sim, horizons, out)
     mem_rows = memory_study(sim, lengths, out)
