@@ -106,8 +106,8 @@ def horizon_study(sim, horizons, out: Path):
             base = float(getattr(p0, f))
             fds = {}
             for e in EPS:
-                lp = float(fwd(p0._replace(**{f: base + e}), w)[0])
-                lm = float(fwd(p0._replace(**{f: base - e}), w)[0])
+                lp = float(fwd(p0.with_values(**{f: base + e}), w)[0])
+                lm = float(fwd(p0.with_values(**{f: base - e}), w)[0])
                 fds[e] = (lp - lm) / (2 * e)
                 row[f"fd_{e:g}"] = fds[e]
                 row[f"rel_{e:g}"] = abs(ad - fds[e]) / max(abs(fds[e]), 1e-300)
@@ -124,7 +124,7 @@ def horizon_study(sim, horizons, out: Path):
     w = jnp.full((n_max,), 1.0 / n_max, jnp.float64)
     a0 = float(p0.alpha_ds)
     alphas = a0 + np.linspace(-5e-5, 5e-5, 51)
-    land = [float(fwd(p0._replace(alpha_ds=jnp.asarray(a)), w)[0]) for a in alphas]
+    land = [float(fwd(p0.with_values(alpha_ds=jnp.asarray(a)), w)[0]) for a in alphas]
     np.savetxt(out / "loss_landscape.csv", np.column_stack([alphas, land]), delimiter=",",
                header="alpha_ds,loss_pa2", comments="")
     return rows, (alphas, np.asarray(land))
