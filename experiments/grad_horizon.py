@@ -1,7 +1,8 @@
 """How far AD gradients through the solver agree with central differences, vs the horizon.
 
 Scene: oscillating gravity CASE4 (irregular, ε = 0.1), small tank (0.2 m × 0.05 m at dx = 1 cm,
-224 particles), MODEL3 (``--model``; ``--ds-width`` w > 0 for DS's gradient mode), fixed
+224 particles), MODEL3 (``--model``; ``--ds-width`` w > 0 and ``--det-blend`` for the gradient
+mode, docs/method.md §8), fixed
 dt = 0.5 ms, float64, PCG tolerance 1e-12. Loss over a
 horizon of n steps: the mean squared error [Pa²] of the bottom-centre wall pressure against
 the hydrostatic theory over those n steps.
@@ -59,8 +60,11 @@ EPS = (1e-4, 1e-5, 1e-6, 1e-7)
 FIELDS = ("alpha_ds", "kappa")
 
 
-def make_sim(dt: float, model_name: str = "MODEL3", ds_width: float = 0.0) -> Simulation:
+def make_sim(dt: float, model_name: str = "MODEL3", ds_width: float = 0.0,
+             det_blend: float | None = None) -> Simulation:
     model = dataclasses.replace(get_model(model_name), ds_width=ds_width)
+    if det_blend is not None:
+        model = dataclasses.replace(model, gc_safeguard="blend", det_blend=det_blend)
     sc = og.build(h_over_dx=model.h_over_dx, case="CASE4", dx=0.01, width=0.2, depth=0.05, dt=dt)
     sc = dataclasses.replace(sc, physics=dataclasses.replace(sc.physics, cg_tol=1e-12))
     return Simulation(sc, model)
@@ -196,6 +200,9 @@ def main(argv=None) -> int:
     ap.add_argument("--model", default="MODEL3", help="preset with DS (default MODEL3)")
     ap.add_argument("--ds-width", type=float, default=0.0,
                     help="DS's gradient-mode width w (docs/method.md §8); 0: the hard switch")
+    ap.add_argument("--det-blend", type=float, default=None,
+                    help="GC's safeguard 'blend' of this width (docs/method.md §8); default: "
+                         "the preset's 'identity' switch")
     ap.add_argument("--horizons", default=None,
                     help="comma-separated horizons in steps (default 5..400, quick 5..50)")
     args = ap.parse_args(argv)
@@ -207,11 +214,11 @@ def main(argv=None) -> int:
         if horizons[0] < 1:
             raise SystemExit(f"--horizons must be >= 1 step (got {horizons[0]})")
     lengths = [25, 50] if args.quick else sorted({25, 50, 100, 200, max(horizons)})
-    sim = make_sim(args.dt, args.model, args.ds_width)
+    sim = make_sim(args.dt, args.model, args.ds_width, args.det_blend)
     if not sim.model.ds:
         raise SystemExit(f"--model {args.model} has no DS: α_ds has no effect")
     print(sim.scene.summary(), f"dt = {args.dt} s, float64, {args.model}, "
-          f"ds_width = {args.ds_width}")
+          f"ds_width = {args.ds_width}, det_blend = {args.det_blend}")
     t0 = time.perf_counter()
     rows, landscape = horizon_study(sim, horizons, out)
     mem_rows = memory_study(sim, lengths, out)

@@ -91,6 +91,10 @@ class Model:
         symmetric SPH gradient, which conserves momentum exactly.
     gc_safeguard: how GC treats near-singular M_i: ``"identity"`` (L = I) or ``"blend"``
         (L blended towards I as det M_i falls, see transforms.gc).
+    det_blend: the width of ``"blend"`` as a fraction of det_min: L goes from I at det_min to
+        M⁻¹ at (1 + det_blend)·det_min, in (0, 10], default 1. A narrow blend (0.05) with
+        ``ds_width`` is DS's gradient mode's partner (docs/method.md §8): with ``"identity"``
+        the switch at det_min makes the loss jump.
     ecs: include the error-compensating source (docs/method.md §5.2).
     wall_rows: ``"lumped"`` (dummies slaved to their wall particle inside the PPE, their rows
         added to the wall's; default) or ``"plain"`` (dummy columns dropped), see ppe.System.
@@ -149,6 +153,7 @@ class Model:
     h_over_dx: float = 1.4
     det_min: float = 0.3
     gc_safeguard: str = "identity"
+    det_blend: float = 1.0
     ecs: bool = True
     wall_rows: str = "lumped"
     courant: float = 0.1
@@ -185,6 +190,7 @@ class Model:
         if self.surface_divr_body is not None:
             _check_range("surface_divr_body", self.surface_divr_body, 0.0, 2.0, lo_open=True)
         _check_range("det_min", self.det_min, 0.0, 2.0, hi_open=True)
+        _check_range("det_blend", self.det_blend, 0.0, 10.0, lo_open=True)
         _check_range("courant", self.courant, 0.0, 1.0, lo_open=True)
         _check_range("shifting", self.shifting, 0.0, 100.0)
         _check_range("nu_num", self.nu_num, 0.0, 0.1)

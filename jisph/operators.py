@@ -142,13 +142,13 @@ def inv2(m: Array, det: Array) -> Array:
 
 
 def renormalisation(
-    m: Array, det_min: float, safeguard: str = "identity"
+    m: Array, det_min: float, safeguard: str = "identity", blend: float = 1.0
 ) -> tuple[Array, Array]:
     """L_i from M_i with the near-singular safeguard (docs/method.md §5.4). Returns (L, det M).
 
     ``identity``: L = M⁻¹ where det M ≥ det_min, else I.
-    ``blend``: L = M⁻¹ for det M ≥ 2·det_min, I below det_min, and a linear blend between, so
-    L does not jump when a particle crosses the threshold.
+    ``blend``: L = M⁻¹ for det M ≥ (1 + blend)·det_min, I below det_min, and a linear blend
+    between, so L does not jump when a particle crosses the threshold.
     """
     det = det2(m)
     eye = jnp.broadcast_to(jnp.eye(2, dtype=m.dtype), m.shape)
@@ -157,7 +157,7 @@ def renormalisation(
     if safeguard == "identity":
         return jnp.where(ok[:, None, None], inv, eye), det
     if safeguard == "blend":
-        s = jnp.clip((det - det_min) / det_min, 0.0, 1.0)[:, None, None]
+        s = jnp.clip((det - det_min) / (blend * det_min), 0.0, 1.0)[:, None, None]
         return jnp.where(ok[:, None, None], s * inv + (1 - s) * eye, eye), det
     raise ValueError(f"gc_safeguard = {safeguard!r} is not one of identity, blend")
 

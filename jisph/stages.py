@@ -329,7 +329,8 @@ def pressure_gradient(pr: Pairs, p: Array, p_grad: Array, rho_s: Array, m: Array
         rho_g = jnp.full_like(rho_s, rho0)
     vol = m / rho_g
     mmat = m_cont if (const_rho and m_cont is not None) else ops.correction_matrix(pr, vol)
-    lmat, det = ops.renormalisation(mmat, model.det_min, model.gc_safeguard if gc else "identity")
+    lmat, det = ops.renormalisation(mmat, model.det_min, model.gc_safeguard if gc else "identity",
+                                    model.det_blend)
     if model.surface_mirror:  # the mirror completes the support: the full-lattice L
         c_full = (m / rho0) * lattice_m
         l_full = jnp.eye(2, dtype=lmat.dtype)[None] / c_full[:, None, None]

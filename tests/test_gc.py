@@ -74,3 +74,25 @@ def test_cisph_gradient_carries_the_density_term_off_lattice():
     )
     np.testing.assert_allclose(cisph[inner], (diff + extra)[inner], atol=1e-9 * G)
     assert np.max(np.abs(extra[inner])) > 0.1
+
+
+def test_blend_safeguard_is_continuous_at_det_min_with_any_width():
+    """"blend" goes from I at det_min to M⁻¹ at (1 + det_blend)·det_min; "identity" jumps at
+    det_min (the jump that makes a long rollout's loss piecewise, docs/method.md §8)."""
+    det_min = 0.3
+
+    def lmat(det, safeguard, blend=1.0):
+        m = jnp.asarray([[[det, 0.0], [0.0, 1.0]]])  # det M = det
+        return np.asarray(gc_renormalisation(m, det_min, safeguard, blend)[0][0])
+
+    below, above = det_min * (1 - 1e-9), det_min * (1 + 1e-9)
+    jump = np.abs(lmat(above, "identity") - lmat(below, "identity")).max()
+    assert jump == pytest.approx(1 / det_min - 1, rel=1e-6)  # M⁻¹ − I at det_min
+    for blend in (1.0, 0.05):
+        assert np.abs(lmat(above, "blend", blend) - lmat(below, "blend", blend)).max() < 1e-6
+        assert np.allclose(lmat(below, "blend", blend), np.eye(2))
+        top = det_min * (1 + blend)
+        assert np.allclose(lmat(top, "blend", blend), np.diag([1 / top, 1.0]))
+        mid = det_min * (1 + blend / 2)
+        half = 0.5 * np.diag([1 / mid, 1.0]) + 0.5 * np.eye(2)
+        assert np.allclose(lmat(mid, "blend", blend), half)

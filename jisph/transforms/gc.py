@@ -29,11 +29,11 @@ GC_DENSITIES = ("rho0", "summation", "oger")
 
 
 def gc_renormalisation(
-    m: Array, det_min: float, safeguard: str = "identity"
+    m: Array, det_min: float, safeguard: str = "identity", blend: float = 1.0
 ) -> tuple[Array, Array]:
     """L_i for GC: :func:`jisph.operators.renormalisation` with the model's safeguard
     (docs/method.md §7). Returns (L, det M)."""
-    return renormalisation(m, det_min, safeguard)
+    return renormalisation(m, det_min, safeguard, blend)
 
 
 def gc_pair_coefficients(
