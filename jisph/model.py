@@ -213,6 +213,18 @@ class Model:
 
         return consistent_kappa(self.h_over_dx) if self.kappa is None else self.kappa
 
+    def gradient_mode(self, *, ds_width: float = 0.01, det_blend: float = 0.05) -> Model:
+        """This model with its switches smoothed for differentiating a loss over a long
+        rollout (docs/method.md §8): DS's pair switch (``ds_width``, with DS) and GC's det_min
+        switch (``gc_safeguard="blend"`` of width ``det_blend``, with GC). Without them the loss
+        jumps where a pair or a particle crosses its threshold at some step."""
+        changes: dict = {}
+        if self.ds:
+            changes["ds_width"] = ds_width
+        if self.gradient == "gc":
+            changes.update(gc_safeguard="blend", det_blend=det_blend)
+        return self.replace(**changes)
+
     def replace(self, **changes) -> Model:
         """A copy with some fields changed, validated again (concrete values only)."""
         return dataclasses.replace(self, **changes)

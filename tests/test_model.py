@@ -62,3 +62,14 @@ def test_a_fit_stays_where_the_model_is_valid():
     lo, hi = parameter_bounds(MODEL3)["alpha_ds"]
     assert (lo, hi) == (0.0, pytest.approx(1.0 - MODEL3.courant))
     assert parameter_bounds(MODEL1)["alpha_ds"] == (0.0, 1.0)
+
+
+def test_gradient_mode_smooths_only_the_switches_the_model_has():
+    m4 = MODEL4.gradient_mode()
+    assert (m4.ds_width, m4.gc_safeguard, m4.det_blend) == (0.01, "blend", 0.05)
+    assert m4.replace(ds_width=0.0, gc_safeguard="identity", det_blend=1.0) == MODEL4
+    m3 = MODEL3.gradient_mode(ds_width=0.004)
+    assert (m3.ds_width, m3.gc_safeguard) == (0.004, "identity")  # CISPH: no det_min switch
+    assert MODEL1.gradient_mode() == MODEL1
+    with pytest.raises(ValueError, match="det_blend"):
+        MODEL4.gradient_mode(det_blend=0.0)
