@@ -28,6 +28,7 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import jisph  # noqa: E402
+from jisph.model import parse_overrides  # noqa: E402
 from jisph.neighbours import DomainError  # noqa: E402
 from jisph.observers import Observer  # noqa: E402
 from jisph.scenes import dam_break, hydrostatic  # noqa: E402
@@ -98,11 +99,13 @@ class _Series(Observer):
 
 
 def soak(scene_name: str, *, steps: int, dtype: str, model_name: str, coarse: bool,
-         chunk_steps: int = 200, hydro_width: float = 1.0, dam_lod: int = 40) -> dict:
+         chunk_steps: int = 200, hydro_width: float = 1.0, dam_lod: int = 40,
+         overrides: dict | None = None) -> dict:
     """One soak run; returns its row of soak.csv (plus the probe series under "_series").
     coarse: the CI-sized scenes; otherwise the still tank is ``hydro_width`` [m] wide, 0.1 m
-    deep at dx = 5 mm and the dam break's dx is a/``dam_lod``."""
-    model = jisph.get_model(model_name)
+    deep at dx = 5 mm and the dam break's dx is a/``dam_lod``; overrides: model fields changed
+    from the preset."""
+    model = jisph.get_model(model_name, **(overrides or {}))
     if scene_name == "hydrostatic":
         kw = dict(dx=0.02, width=0.2, depth=0.1) if coarse else dict(dx=0.005, width=hydro_width,
                                                                     depth=0.1)
@@ -163,8 +166,11 @@ def main() -> None:
     p.add_argument("--hydro-width", type=float, default=1.0,
                    help="still tank's width [m] at dx = 5 mm, 0.1 m deep (default 1.0)")
     p.add_argument("--dam-lod", type=int, default=40, help="dam break's a/dx (default 40)")
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="override a model field (repeatable), as for jisph run")
     p.add_argument("--out", default="experiments/out/soak")
     args = p.parse_args()
+    overrides = parse_overrides(args.set)
     for name, n in (("hydro-steps", args.hydro_steps), ("dam-steps", args.dam_steps)):
         if n < 0:
             raise SystemExit(f"--{name} = {n} must be >= 0")
@@ -180,7 +186,8 @@ def main() -> None:
             continue
         for dtype in args.dtypes.split(","):
             row = soak(scene_name, steps=steps, dtype=dtype, model_name=args.model,
-                       coarse=args.coarse, hydro_width=args.hydro_width, dam_lod=args.dam_lod)
+                       coarse=args.coarse, hydro_width=args.hydro_width, dam_lod=args.dam_lod,
+                       overrides=overrides)
             rows.append(row)
             print(f"{scene_name} {dtype} ({row['n_particles']} particles): {row['steps']} steps "
                   f"to t = {row['t_reached']:.4g} s, {row['outcome']}; fluid "
