@@ -112,9 +112,10 @@ def soak(scene_name: str, *, steps: int, dtype: str, model_name: str, coarse: bo
         scene = hydrostatic.build(h_over_dx=model.h_over_dx, **kw)
         depth, probe = kw["depth"], "bottom"
     else:
-        # the spray rises high above the walls after the run-up: give the search box 3a of room
+        # the run-up on the right wall throws spray far above the walls (at a/20 beyond 6a by
+        # T = 6.6): give the search box the most room the scene allows (10a) on long runs
         scene = dam_break.build(h_over_dx=model.h_over_dx, dx=0.146 / (10 if coarse else dam_lod),
-                                headroom=3 * 0.146)
+                                headroom=(3 if coarse else 10) * 0.146)
         depth, probe = None, None
     sim = jisph.Simulation(scene, model, dtype=dtype)
     names = [p.name for p in scene.probes]
