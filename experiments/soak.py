@@ -112,10 +112,10 @@ def soak(scene_name: str, *, steps: int, dtype: str, model_name: str, coarse: bo
         scene = hydrostatic.build(h_over_dx=model.h_over_dx, **kw)
         depth, probe = kw["depth"], "bottom"
     else:
-        # the run-up on the right wall throws spray far above the walls (at a/20 beyond 6a by
-        # T = 6.6): give the search box the most room the scene allows (10a) on long runs
+        # past T ≈ 7 the run-ups throw spray over the walls at up to 7 m/s (a/20): the long
+        # soak closes the tank; the CI-sized one stops before and keeps it open
         scene = dam_break.build(h_over_dx=model.h_over_dx, dx=0.146 / (10 if coarse else dam_lod),
-                                headroom=(3 if coarse else 10) * 0.146)
+                                headroom=3 * 0.146, closed=not coarse)
         depth, probe = None, None
     sim = jisph.Simulation(scene, model, dtype=dtype)
     names = [p.name for p in scene.probes]

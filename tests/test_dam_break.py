@@ -34,6 +34,17 @@ def test_headroom_sets_the_search_box_above_the_walls():
     assert tall.upper[1] == pytest.approx(walls_top + 3 * A) and tall.config["headroom"] == 3 * A
 
 
+def test_closed_tank_has_a_lid_at_3a():
+    dx = A / 16
+    open_, closed = db.build(dx=dx), db.build(dx=dx, closed=True)
+    lid = closed.r[(closed.kind == Kind.WALL) & np.isclose(closed.r[:, 1], 3 * A)]
+    assert len(lid) >= int(4 * A / dx) - 1  # wall particles across the top
+    assert not np.any((open_.kind == Kind.WALL) & (open_.r[:, 0] > dx)
+                      & (open_.r[:, 0] < 4 * A - dx) & (open_.r[:, 1] > 2 * dx))
+    assert closed.config["closed"] and not open_.config["closed"]
+    assert closed.count(Kind.FLUID) == open_.count(Kind.FLUID)
+
+
 def test_bad_input_names_the_parameter():
     with pytest.raises(ValueError, match="headroom = "):
         db.build(headroom=-0.01)

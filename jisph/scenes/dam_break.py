@@ -35,6 +35,7 @@ def build(
     nu: float = 1e-6,
     dt_max: float | None = None,
     headroom: float | None = None,
+    closed: bool = False,
 ) -> Scene:
     """The dam break with column width ``a`` [m] (height 2a, tank 4a × 3a); dx defaults to
     a/40 (3 200 fluid particles). dt_max caps the adaptive step, default
@@ -42,6 +43,8 @@ def build(
     how far above the tank's walls (3a) the neighbour search reaches, default a + 2 dx; past
     T ≈ 3 the surge climbs the right wall and its spray can rise further, which stops a run as
     a particle leaving the search box (at a/10, MODEL4, t = 0.50 s), so long runs want more.
+    closed: a lid on the tank at 3a. Past T ≈ 7 the run-ups throw spray at up to 7 m/s over the
+    walls and out of any search box (a/20, MODEL1 and MODEL4), so runs that long want the lid.
 
     h_over_dx: the smoothing length over dx the layout is made for; give the model's
     (``model.h_over_dx``): the Simulation refuses a scene made for another.
@@ -58,7 +61,7 @@ def build(
         raise ValueError(f"dx = {dx} is too coarse: the column width a = {a} needs >= 8 dx")
     width, height = 4 * a, 3 * a
     b = SceneBuilder(dx=dx, h_over_dx=h_over_dx, name="dam-break")
-    b.add_tank(width=width, height=height)
+    b.add_tank(width=width, height=height, closed=closed)
     b.add_fluid((dx, dx), (a + 1e-9 * dx, 2 * a + 1e-9 * dx))
     b.set_gravity(constant_gravity(g))
     b.set_viscosity(nu)
@@ -68,7 +71,8 @@ def build(
     b.pad_domain(top=headroom)  # above the walls' top row
     b.probe_extent("front", "max_x", (0.0, 0.0, width, 2 * dx))
     b.probe_extent("height", "max_y", (0.0, 0.0, 2 * dx, height))
-    b.config.update({"a": a, "width": width, "height": height, "g": g, "headroom": headroom})
+    b.config.update({"a": a, "width": width, "height": height, "g": g, "headroom": headroom,
+                     "closed": closed})
     return b.build()
 
 
