@@ -212,7 +212,8 @@ def main() -> None:
             ax.plot(row["_series"], lw=0.7, label=f"{row['scene']} {row['dtype']}")
     ax.set_xlabel("step")
     ax.set_ylabel("bottom pressure [Pa]")
-    ax.legend(fontsize=7)
+    if any(len(row["_series"]) for row in rows):
+        ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(out / "soak.png", dpi=110)
     print(f"wrote {out / 'soak.csv'} and {out / 'soak.png'}")
