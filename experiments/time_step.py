@@ -93,9 +93,9 @@ def dam(model_name: str, courant: float, cap_factor: float | None, t_dimless: fl
                                                  chunk_steps=100)
         T = np.concatenate([[0.0], np.asarray(res.time) / ts])
         Z = np.concatenate([[1.0], np.asarray(res.probes["front"]) / A])
-        ko = db.front_data()["koshizuka_oka"]
+        ko = front_error(T, Z, *db.front_data()["koshizuka_oka"])
         row.update(status="ok", t_reached=float(res.time[-1]), steps=res.steps,
-                   error=front_error(T, Z, *ko), front_err_ko=front_error(T, Z, *ko),
+                   error=ko, front_err_ko=ko,
                    max_speed=float(np.max(res.info["max_speed"])),
                    dt_mean_ms=1e3 * float(res.time[-1]) / res.steps, **_shares(res.info))
         row["_front"] = (T, Z)

@@ -41,7 +41,7 @@ def test_closed_tank_has_a_lid_at_3a():
     assert len(lid) >= int(4 * A / dx) - 1  # wall particles across the top
     assert not np.any((open_.kind == Kind.WALL) & (open_.r[:, 0] > dx)
                       & (open_.r[:, 0] < 4 * A - dx) & (open_.r[:, 1] > 2 * dx))
-    assert closed.config["closed"] and not open_.config["closed"]
+    assert closed.config["tank"]["closed"] and not open_.config["tank"]["closed"]
     assert closed.count(Kind.FLUID) == open_.count(Kind.FLUID)
 
 

@@ -71,8 +71,7 @@ def build(
     b.pad_domain(top=headroom)  # above the walls' top row
     b.probe_extent("front", "max_x", (0.0, 0.0, width, 2 * dx))
     b.probe_extent("height", "max_y", (0.0, 0.0, 2 * dx, height))
-    b.config.update({"a": a, "width": width, "height": height, "g": g, "headroom": headroom,
-                     "closed": closed})
+    b.config.update({"a": a, "width": width, "height": height, "g": g, "headroom": headroom})
     return b.build()
 
 
