@@ -22,6 +22,7 @@ GC_SAFEGUARDS = ("identity", "blend")
 WALL_ROWS = ("lumped", "plain")
 GC_DENSITIES = ("rho0", "summation", "oger")
 WALL_CONTACTS = ("continued", "solved")
+SURFACE_DIVR_DRY = ("include", "exclude")
 WALL_FLUXES = ("body_force", "all")
 WALL_CONTINUATIONS = ("one_sided", "gradient")
 BODY_REACTIONS = ("symmetric", "pairs")
@@ -82,6 +83,11 @@ class Model:
         of the support at the water line (∇·r ≈ 1.73 at rest, a/10) than a flat wall does
         (1.48): with 1.5 there MODEL4 churns beside a floating body and throws a particle out.
         A scene without a body is unchanged (docs/method.md §6.1).
+    surface_divr_dry: whether the ∇·r of the surface test counts the dry boundary particles
+        (a wall or body particle below βρ0 by its own density test, with its dummies):
+        ``"include"`` or ``"exclude"``. Counted, the dry wall above the water line fills the
+        support of a contact-line particle to ∇·r ≈ 1.48 on the lattice, 0.02 under 1.5, and a
+        packed layout can put it over (docs/method.md §6.1); without them it is ≈ 1.0.
     h_over_dx: smoothing length over spacing, in [1, 2]; default 1.4 (docs/method.md §3: at
         1.3 a square lattice under pressure is unstable to a shear of alternate rows with the
         CISPH gradient, at 1.5 the GC models lose accuracy).
@@ -150,6 +156,7 @@ class Model:
     beta: float = 0.97
     surface_divr: float | None = 1.5
     surface_divr_body: float | None = 1.7
+    surface_divr_dry: str = "include"
     h_over_dx: float = 1.4
     det_min: float = 0.3
     gc_safeguard: str = "identity"
@@ -176,6 +183,7 @@ class Model:
         _check_choice("wall_rows", self.wall_rows, WALL_ROWS)
         _check_choice("gc_density", self.gc_density, GC_DENSITIES)
         _check_choice("wall_contact", self.wall_contact, WALL_CONTACTS)
+        _check_choice("surface_divr_dry", self.surface_divr_dry, SURFACE_DIVR_DRY)
         _check_choice("wall_flux", self.wall_flux, WALL_FLUXES)
         _check_choice("wall_continuation", self.wall_continuation, WALL_CONTINUATIONS)
         _check_choice("body_reaction", self.body_reaction, BODY_REACTIONS)

@@ -84,10 +84,14 @@ def summation_density(pr: Pairs, m: Array, h: float) -> Array:
     return m * kernel.w0(h) + jnp.sum(gather(m, pr.j) * pr.w, axis=1)
 
 
-def position_divergence(pr: Pairs, m: Array, rho0: float) -> Array:
+def position_divergence(pr: Pairs, m: Array, rho0: float,
+                        pair_weight: Array | None = None) -> Array:
     """∇·r_i = −Σ_j (m_j/ρ0) F_ij r_ij², 2 in a full 2-D support (the free-surface test,
-    docs/method.md §6.1)."""
-    return -jnp.sum(gather(m / rho0, pr.j) * pr.f * pr.r**2, axis=1)
+    docs/method.md §6.1); pair_weight: an optional (N, K) factor on each pair term."""
+    term = gather(m / rho0, pr.j) * pr.f * pr.r**2
+    if pair_weight is not None:
+        term = term * pair_weight
+    return -jnp.sum(term, axis=1)
 
 
 def density_rate(pr: Pairs, u: Array, m: Array, pair_weight: Array | None = None) -> Array:

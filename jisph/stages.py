@@ -127,17 +127,24 @@ def predictor(pr_n: Pairs, p: Particles, rho_n: Array, g: Array, dt, *, nu: floa
 
 
 def density_and_surface(pr: Pairs, m: Array, lay: Layout, *, beta, rho0: float, h: float,
-                        surface_divr: float | None, surface_divr_body: float | None = None):
+                        surface_divr: float | None, surface_divr_body: float | None = None,
+                        surface_divr_dry: str = "include"):
     """(ρ*, surface): the summation density at r* and the free-surface flag, ρ* < βρ0 and ∇·r
-    below surface_divr (surface_divr_body beside a body) for solved particles
-    (docs/method.md §6.1)."""
+    below surface_divr (surface_divr_body beside a body) for solved particles, ∇·r without
+    the dry boundary particles where surface_divr_dry is ``"exclude"`` (docs/method.md §6.1)."""
     rho_s = ops.summation_density(pr, m, h)
     surface = ppe.free_surface(rho_s, lay.kind, beta, rho0)
     if surface_divr is not None:
         # a full support has ∇·r = 2, ≈ 1.85 one row under a flat surface; it keeps jittered or
         # slowly thinning interior particles off the surface. Walls keep the density test
         # alone: their dummies fill ∇·r.
-        divr = ops.position_divergence(pr, m, rho0)
+        weight = None
+        if lay.has_walls and surface_divr_dry == "exclude":
+            # a boundary particle whose wall particle fails the density test borders air: the
+            # PPE takes it as a Dirichlet value, so it is no fluid to a contact-line particle
+            dry = lay.boundary & ops.gather(surface, lay.wall_of)
+            weight = jnp.where(ops.gather(dry, pr.j), 0.0, 1.0)
+        divr = ops.position_divergence(pr, m, rho0, pair_weight=weight)
         limit = surface_divr
         if lay.has_body and surface_divr_body is not None:  # a hull fills more of the support
             limit = jnp.where(jnp.any(ops.gather(lay.body, pr.j) & pr.valid, axis=1),

@@ -196,7 +196,8 @@ def make_step(
         pr, nbrs = support_pairs(r_star, nbrs)
         rho_s, surface = sg.density_and_surface(pr, pn.m, lay, beta=params.beta, rho0=rho0,
                                                 h=h, surface_divr=model.surface_divr,
-                                                surface_divr_body=model.surface_divr_body)
+                                                surface_divr_body=model.surface_divr_body,
+                                                surface_divr_dry=model.surface_divr_dry)
 
         # 4: PPE for p^{n+1}
         p_new, info, wc, near = solve_pressure(pr, pn, u_star, r_star, rho_s, surface, e, d_n,
