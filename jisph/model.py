@@ -85,9 +85,11 @@ class Model:
         A scene without a body is unchanged (docs/method.md §6.1).
     surface_divr_dry: whether the ∇·r of the surface test counts the dry boundary particles
         (a wall or body particle below βρ0 by its own density test, with its dummies):
-        ``"include"`` or ``"exclude"``. Counted, the dry wall above the water line fills the
-        support of a contact-line particle to ∇·r ≈ 1.48 on the lattice, 0.02 under 1.5, and a
-        packed layout can put it over (docs/method.md §6.1); without them it is ≈ 1.0.
+        ``"exclude"`` (default) or ``"include"``. Counted, the dry wall above the water line
+        fills the support of a contact-line particle to ∇·r ≈ 1.48 on the lattice, 0.02 under
+        1.5, and a packed layout can put it over: that particle is then solved as interior at
+        ten times its hydrostatic pressure and slides down the wall (docs/method.md §6.1).
+        Left out, the contact line sits at ∇·r ≈ 1.0.
     h_over_dx: smoothing length over spacing, in [1, 2]; default 1.4 (docs/method.md §3: at
         1.3 a square lattice under pressure is unstable to a shear of alternate rows with the
         CISPH gradient, at 1.5 the GC models lose accuracy).
@@ -156,7 +158,7 @@ class Model:
     beta: float = 0.97
     surface_divr: float | None = 1.5
     surface_divr_body: float | None = 1.7
-    surface_divr_dry: str = "include"
+    surface_divr_dry: str = "exclude"
     h_over_dx: float = 1.4
     det_min: float = 0.3
     gc_safeguard: str = "identity"

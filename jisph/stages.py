@@ -128,7 +128,7 @@ def predictor(pr_n: Pairs, p: Particles, rho_n: Array, g: Array, dt, *, nu: floa
 
 def density_and_surface(pr: Pairs, m: Array, lay: Layout, *, beta, rho0: float, h: float,
                         surface_divr: float | None, surface_divr_body: float | None = None,
-                        surface_divr_dry: str = "include"):
+                        surface_divr_dry: str = "exclude"):
     """(ρ*, surface): the summation density at r* and the free-surface flag, ρ* < βρ0 and ∇·r
     below surface_divr (surface_divr_body beside a body) for solved particles, ∇·r without
     the dry boundary particles where surface_divr_dry is ``"exclude"`` (docs/method.md §6.1)."""

@@ -104,16 +104,71 @@ def test_divr_on_the_rows_and_at_the_contact_lines(tank):
     assert model.surface_divr_body == 1.7
     lay_b = sg.make_layout(scene.kind, scene.wall_of, scene.body)
 
-    def flags(limit):
+    def flags(limit, dry="include"):
         return np.asarray(sg.density_and_surface(pr, p.m, lay_b, beta=model.beta, rho0=1000.0,
                                                  h=sim.h, surface_divr=model.surface_divr,
-                                                 surface_divr_body=limit)[1])
+                                                 surface_divr_body=limit,
+                                                 surface_divr_dry=dry)[1])
 
     flat, body = flags(None), flags(1.75)
     assert not flat[i] and body[i] and not flags(model.surface_divr_body)[i]
     far = gap > 2 * sim.h + 2 * dx
     assert np.array_equal(flat[far], body[far]) and flat[fl & far].any()
     assert np.array_equal(flags(model.surface_divr), flat)
+    # without the dry hull above the water line in its ∇·r (the presets) it is flagged at rest,
+    # with or without the body's own threshold
+    assert model.surface_divr_dry == "exclude"
+    assert flags(None, "exclude")[i] and flags(model.surface_divr_body, "exclude")[i]
+
+
+def test_dry_walls_left_out_of_divr_flag_contact_lines_with_a_margin(tank):
+    """surface_divr_dry="exclude": the dry wall above the water line no longer fills a
+    contact-line particle's ∇·r (1.48 → 0.98 on the lattice), everything else keeps its value
+    or stays on its side of 1.5, and the packed layout whose contact line the dry wall put
+    just over 1.5 (1.506) is flagged (docs/method.md §6.1)."""
+    from jisph.scenes import oscillating_gravity
+
+    p0, lay, model = tank["p0"], tank["lay"], tank["model"]
+    pr = tank["pr"]
+    r, fl = np.asarray(p0.r), np.asarray(lay.fluid)
+
+    def divr_and_flags(pr, m, lay, dry):
+        _, flag = sg.density_and_surface(pr, m, lay, beta=model.beta, rho0=1000.0,
+                                         h=tank["sim"].h, surface_divr=model.surface_divr,
+                                         surface_divr_dry=dry)
+        return np.asarray(flag)
+
+    rho = ops.summation_density(pr, p0.m, tank["sim"].h)
+    dry = lay.boundary & ops.gather(rho < model.beta * 1000.0, lay.wall_of)
+    weight = jnp.where(ops.gather(dry, pr.j), 0.0, 1.0)
+    divr_all = np.asarray(ops.position_divergence(pr, p0.m, 1000.0))
+    divr_wet = np.asarray(ops.position_divergence(pr, p0.m, 1000.0, pair_weight=weight))
+    depth = np.round((r[fl, 1].max() - r[:, 1]) / 0.01)
+    x_end = (r[:, 0] < r[fl, 0].min() + 1e-9) | (r[:, 0] > r[fl, 0].max() - 1e-9)
+    assert divr_all[fl & (depth == 0) & x_end] == pytest.approx(1.476, abs=2e-3)
+    assert divr_wet[fl & (depth == 0) & x_end] == pytest.approx(0.984, abs=2e-3)
+    assert divr_wet[fl & (depth == 1) & x_end] == pytest.approx(1.638, abs=2e-3)
+    assert np.array_equal(divr_wet[fl & (depth >= 4)], divr_all[fl & (depth >= 4)])
+    assert np.array_equal(divr_and_flags(pr, p0.m, lay, "exclude"),
+                          divr_and_flags(pr, p0.m, lay, "include"))
+
+    scene = oscillating_gravity.build(h_over_dx=model.h_over_dx, case="CASE2", dx=0.01,
+                                      width=0.3, seed=14)
+    sim = Simulation(scene, model)
+    p = sim.particles
+    pr14 = ops.make_pairs(p.r, sim.nbrs.idx, sim.h)
+    lay14 = sg.make_layout(scene.kind, scene.wall_of, scene.body)
+    r14 = np.asarray(p.r)
+    corner = np.flatnonzero((np.asarray(lay14.fluid)) & (r14[:, 0] > 0.285) & (r14[:, 1] > 0.095))
+    assert len(corner) == 1
+    i = corner[0]
+    assert np.asarray(ops.position_divergence(pr14, p.m, 1000.0))[i] == pytest.approx(1.506,
+                                                                                    abs=2e-3)
+    before = divr_and_flags(pr14, p.m, lay14, "include")
+    after = divr_and_flags(pr14, p.m, lay14, "exclude")
+    assert not before[i] and after[i]
+    changed = np.flatnonzero(before != after)
+    assert list(changed) == [i]
 
 
 def test_contact_line_walls_are_not_solved(tank):
