@@ -19,3 +19,17 @@ def test_case3_wall_rmse(name, bound):
     res = jisph.Simulation(scene, model).run(0.5, progress=False, chunk_steps=100)
     assert res.time[-1] == pytest.approx(0.5)
     assert res.rmse("wall", scene.theory["wall"]) < bound
+
+
+def test_a_packed_layouts_contact_line_stays_at_the_wall():
+    """CASE2 seed 14 starts its right-hand contact-line particle at ∇·r = 1.506 with the dry
+    wall counted (docs/method.md §6.1): solved as interior it slid down the wall and MODEL4
+    reached 1.5 m/s by t = 0.11 s and threw a particle out at 0.2 s. With the dry wall left out
+    of ∇·r (the presets) the fluid stays under 0.04 m/s (measured 0.03) and the run is as
+    accurate as the other layouts' (wall RMSE 6.79 N/m² to 0.5 s; 5.8–7.8 over seeds 0–15)."""
+    model = jisph.PRESETS["MODEL4"]
+    assert model.surface_divr_dry == "exclude"
+    scene = og.build(h_over_dx=model.h_over_dx, case="CASE2", dx=0.01, width=0.3, seed=14)
+    res = jisph.Simulation(scene, model).run(0.15, progress=False, chunk_steps=100)
+    assert res.time[-1] == pytest.approx(0.15)
+    assert res.info["max_speed"].max() < 0.04
