@@ -51,7 +51,7 @@ def test_twin_experiment_recovers_alpha():
     target = twin_target(ens, 0.85, n_steps=N_STEPS, probe=names)
     assert target.shape == (3, N_STEPS, len(names))
     res = calibrate(ens, target, n_steps=N_STEPS, probe=names, init={"alpha_ds": 0.6},
-                    learning_rate=0.15, final_learning_rate=0.005, max_iters=40)
+                    learning_rate=0.15, final_learning_rate=0.02, max_iters=40)
     path = np.round(res.history["alpha_ds"], 4)
     assert res.history["alpha_ds"][0] == pytest.approx(0.6)
     assert abs(res.value("alpha_ds") - 0.85) <= 0.01, path
