@@ -16,13 +16,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jisph import energy
 from jisph import operators as ops
 from jisph._version import __version__
 from jisph.kernel import lattice_sum
 from jisph.model import MODEL1, Model
 from jisph.neighbours import NeighbourSearch, default_skin
 from jisph.observers import (
+    ENERGY_TOLERANCE,
     Checkpointing,
+    EnergyWatch,
     LoopCounters,
     Observer,
     PeriodTwoWatch,
@@ -233,6 +236,7 @@ class Simulation:
         restart_from=None,
         observers: Sequence[Observer] = (),
         dt_min: float | None = None,
+        energy_tolerance: float = ENERGY_TOLERANCE,
     ) -> RunResult:
         """Advance to ``t_end`` [s]; write ``out`` (HDF5) if given.
 
@@ -249,7 +253,10 @@ class Simulation:
         :class:`~jisph.observers.Observer` s, told after the run file, the progress bar and
         the checkpoints. dt_min: the Δt floor [s]: a step whose adaptive Δt falls below it
         stops the run with SimulationError naming the step, the time, the limiting criterion
-        and the fastest particle (default :meth:`dt_floor`; 0: none).
+        and the fastest particle (default :meth:`dt_floor`; 0: none). energy_tolerance: warn
+        (EnergyWarning) once the scheme has made this fraction of the run's energy scale, energy
+        no force gave the fluid (:class:`~jisph.observers.EnergyWatch`, docs/method.md §4.1);
+        the result's ``extra["energy_created"]`` is the largest fraction made.
         """
         if not t_end > 0:
             raise ValueError(f"t_end = {t_end} must be > 0 (seconds)")
@@ -275,6 +282,9 @@ class Simulation:
         dt_min = self.dt_floor(float(state.t)) if dt_min is None else float(dt_min)
         if not dt_min >= 0:
             raise ValueError(f"dt_min = {dt_min} must be >= 0 (seconds)")
+        if not 0 < energy_tolerance < 1:
+            raise ValueError(f"energy_tolerance = {energy_tolerance} must be in (0, 1) (a "
+                             "fraction of the run's energy scale)")
         nbrs = self.nbrs if resume is None else resume.nbrs
         counters = LoopCounters()
         if resume is not None:
@@ -282,7 +292,7 @@ class Simulation:
         watch = self._observers(out, state, t_end, resume=resume, snapshot_every=snapshot_every,
                                 progress=progress, checkpoint=checkpoint,
                                 checkpoint_every=checkpoint_every, chunk_steps=chunk_steps,
-                                model=params) + list(observers)
+                                model=params, energy_tolerance=energy_tolerance) + list(observers)
         records = RunRecords([p.name for p in self.scene.probes])
         status = "error"
         try:
@@ -325,11 +335,14 @@ class Simulation:
             path=None if out is None else str(out),
             cg_failures=counters.cg_failures, reallocations=counters.reallocations,
             extra={"oscillation": next((o.found for o in watch
-                                        if isinstance(o, PeriodTwoWatch)), None)},
+                                        if isinstance(o, PeriodTwoWatch)), None),
+                   **next(({"energy": o.found, "energy_created": o.created}
+                           for o in watch if isinstance(o, EnergyWatch)), {})},
         )
 
     def _observers(self, out, state, t_end, *, resume, snapshot_every, progress, checkpoint,
-                   checkpoint_every, chunk_steps, model) -> list[Observer]:
+                   checkpoint_every, chunk_steps, model,
+                   energy_tolerance: float = ENERGY_TOLERANCE) -> list[Observer]:
         """The run file, progress bar and checkpoints a run asked for, in that order."""
         watch: list[Observer] = []
         writer = None if resume is None else resume.open_writer(out)
@@ -362,11 +375,27 @@ class Simulation:
         if progress:
             watch.append(ProgressBar(t_end, self.scene.name))
         watch.append(PeriodTwoWatch([p.name for p in self.scene.probes]))
+        watch.append(EnergyWatch(*self.energy_scale(state), fraction=energy_tolerance))
         if checkpoint is not None:
             watch.append(Checkpointing(checkpoint, checkpoint_every, sim=self, t_end=t_end,
                                        chunk_steps=chunk_steps, snapshot_every=snapshot_every,
                                        model=model, run_file=run_file))
         return watch
+
+    def energy_scale(self, state: SimState) -> tuple[float, float]:
+        """(E_k⁰, scale) [J/m] of a run from ``state`` for its EnergyWatch: the kinetic energy
+        now, and that plus M|g(t)|H, H the fluid's height (docs/method.md §4.1)."""
+        p = state.particles
+        fluid = self.scene.kind == Kind.FLUID
+        body = state.body if self.scene.body is not None else None
+        ke0 = float(energy.kinetic_energy(p.u, p.m, fluid, body=body, spec=self.scene.body))
+        scale = ke0
+        gravity = self.scene.physics.gravity
+        if gravity is not None and np.any(fluid):
+            y = np.asarray(p.r)[fluid, 1]
+            g = float(np.linalg.norm(np.asarray(gravity(state.t))))
+            scale += float(np.sum(np.asarray(p.m)[fluid])) * g * float(np.ptp(y))
+        return ke0, scale
 
     def _reallocate(self, state, nbrs, counters: LoopCounters):
         """A larger neighbour list after an overflow (spare slots accumulate, so the capacity

@@ -24,8 +24,9 @@ if TYPE_CHECKING:
     from jisph.model import Model
     from jisph.state import SimState
 
-__all__ = ["Checkpointing", "LoopCounters", "Observer", "OscillationWarning", "PeriodTwoWatch",
-           "ProgressBar", "RunFile", "StepBudget"]
+__all__ = ["ENERGY_TOLERANCE", "Checkpointing", "EnergyWarning", "EnergyWatch", "LoopCounters",
+           "Observer", "OscillationWarning", "PeriodTwoWatch", "ProgressBar", "RunFile",
+           "StepBudget"]
 
 
 @dataclass
@@ -278,3 +279,62 @@ class PeriodTwoWatch(Observer):
             "the flow is no longer resolved in time (docs/method.md §5.7)"
         )
         warnings.warn(self.found, OscillationWarning, stacklevel=2)
+
+
+#: the EnergyWatch's default threshold, a fraction of the run's energy scale (docs/method.md §4.1)
+ENERGY_TOLERANCE = 1e-2
+
+
+class EnergyWarning(UserWarning):
+    """The run has made kinetic energy that no force gave it (docs/method.md §4.1)."""
+
+
+class EnergyWatch(Observer):
+    """Warns once when the scheme makes energy.
+
+    With fixed walls the fluid's kinetic energy can grow only by the body force's work, so the
+    excess ``E_k − E_k⁰ − ΣW_b`` (StepInfo.kinetic_energy and body_force_work) can only fall in
+    the exact flow. The watch fires when the excess rises more than ``fraction`` of ``scale``
+    [J/m] above its lowest value so far: a still tank that starts to churn, a mode that grows
+    slowly where no probe looks. ``scale``: the run's energy scale (the driver passes E_k⁰ plus
+    M g times the fluid's height); 0 switches the watch off. ``created`` is the largest rise so
+    far as a fraction of ``scale``; ``found`` keeps the message; the run goes on.
+    """
+
+    def __init__(self, kinetic_energy_0: float, scale: float, *,
+                 fraction: float = ENERGY_TOLERANCE):
+        if not 0 < fraction < 1:
+            raise ValueError(f"fraction = {fraction} must be in (0, 1)")
+        if not scale >= 0:
+            raise ValueError(f"scale = {scale} must be >= 0 (J/m)")
+        self.ke0 = float(kinetic_energy_0)
+        self.scale = float(scale)
+        self.fraction = fraction
+        self.created = 0.0
+        self.found: str | None = None
+        self._work = 0.0
+        self._low = 0.0
+        self._t_low: float | None = None
+        self._ke_low = self.ke0
+
+    def steps(self, t: np.ndarray, probes: np.ndarray, info: dict) -> None:
+        if not self.scale > 0:
+            return
+        for tk, ke, w in zip(t, info["kinetic_energy"], info["body_force_work"], strict=True):
+            self._work += float(w)
+            excess = float(ke) - self.ke0 - self._work
+            if excess < self._low:
+                self._low, self._t_low, self._ke_low = excess, float(tk), float(ke)
+            rise = (excess - self._low) / self.scale
+            self.created = max(self.created, rise)
+            if self.found is None and rise > self.fraction:
+                since = "the start" if self._t_low is None else f"t = {self._t_low:.6g} s"
+                self.found = (
+                    f"the flow has gained {rise * self.scale:.3g} J/m of energy that no force "
+                    f"gave it ({rise:.2%} of the run's energy scale {self.scale:.3g} J/m) "
+                    f"between {since} and t = {float(tk):.6g} s (kinetic energy "
+                    f"{self._ke_low:.3g} → {float(ke):.3g} J/m; the rest is work against the "
+                    "body force): the scheme is making energy, a churn or a growing mode "
+                    "(docs/method.md §4.1)"
+                )
+                warnings.warn(self.found, EnergyWarning, stacklevel=2)

@@ -63,3 +63,5 @@ class StepInfo(NamedTuple):
     dt_limit: Array  # what limited it: an index in jisph.timecontrol.LIMITS
     fastest: Array  # the fluid particle with the largest speed at the step's start
     n_isolated: Array  # connected sets of PPE unknowns with no Dirichlet row (mean-constrained)
+    kinetic_energy: Array  # fluid and body kinetic energy after the step [J/m] (jisph.energy)
+    body_force_work: Array  # work of the body force over the step [J/m] (jisph.energy)

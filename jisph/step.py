@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax_md.partition import PEC
 
-from jisph import coarse, ppe, rigid
+from jisph import coarse, energy, ppe, rigid
 from jisph import operators as ops
 from jisph import stages as sg
 from jisph import timecontrol as tc
@@ -256,6 +256,12 @@ def make_step(
         finite = jnp.all(jnp.isfinite(new.r)) & jnp.all(jnp.isfinite(new.u))
         finite = finite & jnp.all(jnp.isfinite(new.p))
         speed = jnp.max(jnp.where(lay.fluid, jnp.linalg.norm(new.u, axis=1), 0.0))
+        body_now = out.body if lay.has_body else None
+        body_was = state.body if lay.has_body else None
+        spec = body if lay.has_body else None
+        ke = energy.kinetic_energy(new.u, pn.m, lay.fluid, body=body_now, spec=spec)
+        work = energy.body_force_work(g, jnp.where(active, dt, 0.0), pn.r, new.r, pn.u, new.u,
+                                      pn.m, lay.fluid, body0=body_was, body1=body_now, spec=spec)
         step_info = StepInfo(
             t=t_new,
             dt=jnp.where(active, dt, 0.0),
@@ -271,6 +277,8 @@ def make_step(
             dt_limit=dt_limit,
             fastest=fastest,
             n_isolated=info.isolated,
+            kinetic_energy=ke,
+            body_force_work=work,
         )
         return out, nbrs, step_info, probe_values(new, out.body)
 

@@ -106,6 +106,14 @@ def test_the_walls_hold_the_collapse(collapse):
     assert res.cg_failures == 0
 
 
+def test_the_collapse_stays_under_the_energy_watchs_default(collapse):
+    """The collapse makes 7.2e-3 of M g H (2a) that gravity did not give it by t ≈ 0.16 s and
+    loses it against the right wall (docs/method.md §4.1): under the default tolerance 1e-2."""
+    _, res = collapse
+    assert res.extra["energy"] is None
+    assert 0.0 <= res.extra["energy_created"] < 1e-2
+
+
 def test_surge_front_against_the_experiments(collapse):
     """Front Z(T) against Koshizuka & Oka over T ≤ 3: mean relative error 11.6 % (max 22 %),
     against Martin & Moyce 17.3 %: the free-slip front runs ahead of both experiments."""

@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 
 import jisph
+from jisph.observers import EnergyWarning
 from jisph.scenes import hydrostatic
 from jisph.state import Kind
 
@@ -29,10 +30,10 @@ SQRT_GH = math.sqrt(9.81 * 0.1)
 QUIET = {"nu_num": 5e-3, "density_relaxation": 0.01}
 
 
-def _run(model, dtype, t_end):
+def _run(model, dtype, t_end, **kw):
     scene = hydrostatic.build(h_over_dx=model.h_over_dx, dx=0.01, width=0.3)
     return scene, jisph.Simulation(scene, model, dtype=dtype).run(
-        t_end, progress=False, chunk_steps=200
+        t_end, progress=False, chunk_steps=200, **kw
     )
 
 
@@ -69,12 +70,30 @@ def test_quiet_still_water_has_a_steady_free_surface(quiet):
     assert ns.min() == ns.max()
 
 
+@pytest.fixture(scope="module")
+def paper_scheme():
+    """MODEL1 as is over 0.5 s, its energy watch at 2e-4 of M g H (docs/method.md §4.1)."""
+    with pytest.warns(EnergyWarning):
+        return _run(jisph.MODEL1, "float64", 0.5, energy_tolerance=2e-4)
+
+
 @pytest.mark.xfail(strict=True, reason="the paper's scheme is unstable in still water "
                    "(docs/validation.md, Stability analysis): speeds pass 1 % of sqrt(gH) "
                    "within ~0.3 s")
-def test_paper_scheme_meets_the_speed_bound_over_half_a_second():
-    _, res = _run(jisph.MODEL1, "float64", 0.5)
+def test_paper_scheme_meets_the_speed_bound_over_half_a_second(paper_scheme):
+    _, res = paper_scheme
     assert res.info["max_speed"].max() < 0.01 * SQRT_GH
+
+
+def test_the_energy_watch_flags_the_paper_schemes_churn_and_not_the_quiet_tank(paper_scheme,
+                                                                              quiet):
+    # measured: the paper's scheme makes 4.6e-4 of M g H by 0.5 s (most of it lifting the
+    # fluid, the rest as motion at up to 8 % of sqrt(gH)); the quiet tank's excess only falls
+    _, res = paper_scheme
+    assert 2e-4 < res.extra["energy_created"] < 2e-3
+    assert "making energy" in res.extra["energy"]
+    _, calm = quiet
+    assert calm.extra["energy"] is None and calm.extra["energy_created"] < 1e-6
 
 
 def test_density_relaxation_source_sign_and_size():

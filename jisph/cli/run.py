@@ -152,6 +152,9 @@ def run(args) -> int:
     print(f"{res.steps} steps in {res.wall_seconds:.1f} s ({res.steps_per_second:.1f} steps/s, "
           f"{scene.n} particles), compile {res.compile_seconds:.1f} s, mean CG iterations "
           f"{res.info['cg_iters'].mean():.1f}")
+    if "energy_created" in res.extra:
+        print(f"energy made by the scheme: at most {res.extra['energy_created']:.2e} of the run's "
+              "energy scale (docs/method.md §4.1)")
     units = {"body_y": "m", "body_x": "m", "body_theta": "rad", "body_vy": "m/s",
              "body_fx": "N/m", "body_fy": "N/m", "max_x": "m", "max_y": "m"}
     quantity = {p.name: p.quantity for p in scene.probes}
