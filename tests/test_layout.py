@@ -9,7 +9,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 LAYERS = {
     0: ["jisph._version", "jisph.kernel", "jisph.state", "jisph.physics", "jisph.neighbours"],
-    1: ["jisph.model", "jisph.operators", "jisph.timecontrol"],
+    1: ["jisph.model", "jisph.operators", "jisph.timecontrol", "jisph.energy"],
     2: ["jisph.ppe", "jisph.coarse", "jisph.rigid", "jisph.transforms"],
     3: ["jisph.stages", "jisph.probes", "jisph.scenes"],
     4: ["jisph.step"],
