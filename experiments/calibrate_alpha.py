@@ -22,6 +22,9 @@ Usage::
     python experiments/calibrate_alpha.py --quick
         # 0.2 m × 0.05 m tank at dx = 1 cm (224 particles), train on CASE1 and on CASE2 over
         # 100 steps (25 ms), 20 Adam iterations, evaluate to 50 ms: ~3–5 min on 2 CPU cores
+    python experiments/calibrate_alpha.py --medium --train CASE2 --gradient-mode
+        # 0.3 m × 0.1 m at dx = 1 cm (479 particles), the fit through the smooth DS
+        # (Model.gradient_mode) over 0.25 s, every case evaluated with the hard DS to 0.5 s
     python experiments/calibrate_alpha.py
         # the paper's tank (1.0 m × 0.1 m) at dx = 5 mm, train on CASE1 over 0.1 s, 40
         # iterations, evaluate to 1.0 s: hours on a CPU (use a GPU)
@@ -75,6 +78,13 @@ def main(argv=None) -> int:
                          "of ~0.004 in alpha_ds near 0.85: the CASE2 loss has a cliff at the "
                          "edge of the DS-inactive range that larger steps jump over)")
     ap.add_argument("--dtype", default="float64", choices=["float32", "float64"])
+    ap.add_argument("--medium", action="store_true",
+                    help="0.3 m × 0.1 m tank at dx = 1 cm, train over 0.25 s, evaluate to 0.5 s")
+    ap.add_argument("--train-t", type=float, default=None, help="training window [s]")
+    ap.add_argument("--eval-t", type=float, default=None, help="evaluation end time [s]")
+    ap.add_argument("--gradient-mode", action="store_true",
+                    help="fit through Model.gradient_mode() (DS's switch smoothed; "
+                         "docs/method.md §8), evaluate with the model itself")
     ap.add_argument("--out", default="experiments/out/calibrate_alpha")
     args = ap.parse_args(argv)
     model = get_model(args.model)
@@ -82,11 +92,18 @@ def main(argv=None) -> int:
         geo = dict(dx=0.01, width=0.2, depth=0.05)
         train_t, eval_t, iters = 0.025, 0.05, 20
         train = args.train or ["CASE1", "CASE2"]
+    elif args.medium:
+        geo = dict(dx=0.01, width=0.3, depth=0.1)
+        train_t, eval_t, iters = 0.25, 0.5, 20
+        train = args.train or ["CASE2"]
     else:
         geo = dict(dx=0.005, width=1.0, depth=0.1)
         train_t, eval_t, iters = 0.1, 1.0, 40
         train = args.train or ["CASE1"]
     iters = args.iters or iters
+    train_t = args.train_t or train_t
+    eval_t = args.eval_t or eval_t
+    fit_model = model.gradient_mode() if args.gradient_mode else model
     alpha0 = model.alpha_ds if args.alpha0 is None else args.alpha0
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -94,7 +111,7 @@ def main(argv=None) -> int:
     fits = {}
     rmse_rows = []
     for case in train:
-        sim = Simulation(scene(model, case, geo), model, dtype=args.dtype)
+        sim = Simulation(scene(model, case, geo), fit_model, dtype=args.dtype)
         n = int(round(train_t / sim.scene.physics.dt))
         print(f"train {case}: {sim.scene.summary()}; {n} steps of {sim.scene.physics.dt} s, "
               f"alpha_ds from {alpha0}", flush=True)
