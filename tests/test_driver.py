@@ -170,6 +170,7 @@ def test_cli_run_writes_outputs(tmp_path, capsys):
     assert (tmp_path / "run.h5").exists() and (tmp_path / "probes.png").exists()
     text = capsys.readouterr().out
     assert "steps/s" in text and "CG iterations" in text
+    assert "energy made by the scheme: at most" in text
     with h5py.File(tmp_path / "run.h5") as f:
         assert f.attrs["jisph_version"] == jisph.__version__
         assert "config" in f.attrs and f.attrs["status"] == "complete"

@@ -84,3 +84,13 @@ def test_watch_validates_its_settings():
     off = EnergyWatch(0.0, 0.0)  # nothing to measure against: off
     _feed(off, np.ones(10), np.zeros(10))
     assert off.found is None and off.created == 0.0
+
+
+def test_run_refuses_an_energy_tolerance_out_of_range():
+    import jisph
+    from jisph.scenes import hydrostatic
+
+    sim = jisph.Simulation(hydrostatic.build(dx=0.02, width=0.2), jisph.MODEL1)
+    for bad in (0.0, 1.0, -1e-3):
+        with pytest.raises(ValueError, match=r"energy_tolerance .* must be in \(0, 1\)"):
+            sim.run(0.01, progress=False, energy_tolerance=bad)
