@@ -256,7 +256,8 @@ class Simulation:
         and the fastest particle (default :meth:`dt_floor`; 0: none). energy_tolerance: warn
         (EnergyWarning) once the scheme has made this fraction of the run's energy scale, energy
         no force gave the fluid (:class:`~jisph.observers.EnergyWatch`, docs/method.md §4.1);
-        the result's ``extra["energy_created"]`` is the largest fraction made.
+        the result's ``extra["energy_created"]`` is the largest fraction made (from this call's
+        start state: a restart starts a new budget).
         """
         if not t_end > 0:
             raise ValueError(f"t_end = {t_end} must be > 0 (seconds)")
