@@ -87,7 +87,7 @@ def test_paper_scheme_meets_the_speed_bound_over_half_a_second(paper_scheme):
 
 def test_the_energy_watch_flags_the_paper_schemes_churn_and_not_the_quiet_tank(paper_scheme,
                                                                               quiet):
-    # measured: the paper's scheme makes 4.6e-4 of M g H by 0.5 s (most of it lifting the
+    # measured: the paper's scheme makes 4.9e-4 of M g H by 0.5 s (most of it lifting the
     # fluid, the rest as motion at up to 8 % of sqrt(gH)); the quiet tank's excess only falls
     _, res = paper_scheme
     assert 2e-4 < res.extra["energy_created"] < 2e-3
