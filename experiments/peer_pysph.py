@@ -319,6 +319,12 @@ def dam_break_main(a) -> None:
         w = csv.DictWriter(fh, fieldnames=DB_COLUMNS, extrasaction="ignore")
         w.writeheader()
         w.writerows(rows)
+    for r in rows:  # the fronts, every 5th step
+        name = f"front_{r['code']}_{r['model']}".replace(" ", "_")
+        with open(out / f"{name}.csv", "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["T", "Z"])
+            w.writerows(zip(r["_T"][::5].round(5), r["_Z"][::5].round(5), strict=True))
     import matplotlib
 
     matplotlib.use("Agg")
@@ -332,8 +338,11 @@ def dam_break_main(a) -> None:
                 label=f"{r['code']} {r['model']} ({r['wall_per_sim_s']:.0f} s per simulated s)")
     marks = {"martin_moyce": "s", "koshizuka_oka": "o"}
     for src, (te, ze) in db.front_data().items():
-        ax.plot(te, ze, marks.get(src, "^"), mfc="none", color="k", label=src.replace("_", " & "))
+        inside = te <= a.T_end
+        ax.plot(te[inside], ze[inside], marks.get(src, "^"), mfc="none", color="k",
+                label=src.replace("_", " & "))
     ax.set_xlim(0, a.T_end)
+    ax.set_ylim(0.8, max(float(np.nanmax(r["_Z"])) for r in rows) + 0.2)
     ax.set_xlabel(r"$T = t\sqrt{2g/a}$")
     ax.set_ylabel(r"$Z = x_{front}/a$")
     ax.set_title(f"dam break, dx = a/{1 / a.db_dx:.3g}, {a.cores} core(s)")
