@@ -60,8 +60,9 @@ def measure(b, geo, steps, repeat):
     state = ens.initial_state()
     nbrs = ens._place_lists(ens.template, state.particles.r)
     cap = (ens.template.max_occupancy, ens.template.cell_list_capacity)
-    vm = ens._chunk_fn(None, steps, cap)
-    out = {"vmap": best_of(lambda: vm(state, nbrs, params)[3], repeat)}
+    vm = ens._chunk_fn(steps, cap, land=False)
+    t_end = jnp.asarray(0.0, ens.dtype)  # not used without landing
+    out = {"vmap": best_of(lambda: vm(state, nbrs, params, t_end)[3], repeat)}
 
     naive_step = build_step(ens.sim)
 

@@ -15,9 +15,9 @@ fluid: jisph's ``bottom_interp`` probe (kernel-interpolated at (W/2, 0)); for Py
 p + ρ0 g y over the fluid particles with |x − W/2| < 1.5 dx and y < 1.5 dx (the bottom row
 near the centre, extrapolated hydrostatically to y = 0). Wall time per simulated second
 excludes compile time: jisph runs the same window twice on one Simulation and times the
-second run (its jit cache is keyed on (t_end, chunk_steps), so the warm-up must use the same
-t_end); PySPH's time is counted over solve() only (setup(), where its Cython is generated
-and compiled, is reported apart).
+second run (the warm-up compiles the chunk, which any end time then shares); PySPH's time
+is counted over solve() only (setup(), where its Cython is generated and compiled, is
+reported apart).
 
 ``--case dam-break`` runs PySPH's own ``dam_break_2d`` example (``--scheme sisph``, its
 settings: QuinticSpline, 4 wall layers, ν = 0, a column 1 m × 2 m in a 4 m tank; the example

@@ -65,7 +65,8 @@ def measure(n_target: int, dtype: str, steps: int, refine: bool = False) -> dict
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 - base_rss
     # XLA's own account of the compiled chunk: arguments + outputs + temporaries
     st = sim.initial_state()
-    ma = sim.chunk_fn(steps * dt, steps).lower(st, sim.nbrs, model).compile()
+    t_end = jax.numpy.asarray(steps * dt, sim.dtype)
+    ma = sim.chunk_fn(steps).lower(st, sim.nbrs, model, t_end).compile()
     ma = ma.memory_analysis()
     mem = math.nan
     if ma is not None:

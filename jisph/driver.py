@@ -9,6 +9,7 @@ progress bar and checkpoints observe the loop (jisph.observers).
 
 from __future__ import annotations
 
+import functools
 import json
 from collections.abc import Sequence
 
@@ -146,17 +147,20 @@ class Simulation:
         """The pure step of this simulation (jisph.rollout.build_step), recording every probe."""
         return build_step(self, t_end=t_end)
 
-    def chunk_fn(self, t_end: float, n_steps: int):
-        """Jitted ``(state, nbrs, model) -> (state, nbrs, infos, probes)`` over n_steps."""
-        key = (t_end, n_steps)
-        if key not in self._chunks:
-            step = self.make_step(t_end)
+    def chunk_fn(self, n_steps: int):
+        """Jitted ``(state, nbrs, model, t_end) -> (state, nbrs, infos, probes)`` over n_steps,
+        the last step landing on ``t_end`` [s] (a scalar of the simulation's dtype). t_end is
+        traced, so runs of one simulation to any end share one executable per chunk length,
+        and so do simulations of the same scene and model through JAX's compilation cache."""
+        if n_steps not in self._chunks:
+            step = self.make_step()
 
-            def chunk(state, nbrs, params):
-                return rollout(step, state, nbrs, params, n_steps, checkpoint_every=0)
+            def chunk(state, nbrs, params, t_end):
+                return rollout(functools.partial(step, end=t_end), state, nbrs, params, n_steps,
+                               checkpoint_every=0)
 
-            self._chunks[key] = jax.jit(chunk)
-        return self._chunks[key]
+            self._chunks[n_steps] = jax.jit(chunk)
+        return self._chunks[n_steps]
 
     # -- what calibration and losses use (an Ensemble has the same three methods) ---------
 
@@ -295,6 +299,7 @@ class Simulation:
                                 checkpoint_every=checkpoint_every, chunk_steps=chunk_steps,
                                 model=params, energy_tolerance=energy_tolerance) + list(observers)
         records = RunRecords([p.name for p in self.scene.probes])
+        t_end_traced = jnp.asarray(t_end, self.dtype)
         status = "error"
         try:
             for o in watch:
@@ -302,7 +307,7 @@ class Simulation:
             while not finished(float(state.t), t_end, self.dtype):
                 compiled = self._executables.compile_seconds
                 new_state, new_nbrs, infos, pvals = self._executables(
-                    self.chunk_fn(t_end, chunk_steps), state, nbrs, params)
+                    self.chunk_fn(chunk_steps), state, nbrs, params, t_end_traced)
                 counters.compile_seconds += self._executables.compile_seconds - compiled
                 if bool(new_nbrs.did_buffer_overflow):
                     nbrs = self._reallocate(state, nbrs, counters)

@@ -200,19 +200,23 @@ class Ensemble:
 
     # -- compiled chunk --------------------------------------------------------------------
 
-    def _chunk_fn(self, t_end: float | None, n_steps: int, capacity: tuple):
-        key = (t_end, n_steps, capacity)
+    def _chunk_fn(self, n_steps: int, capacity: tuple, *, land: bool = True):
+        """Jitted ``(state, nbrs, model, t_end)`` over n_steps for every member; t_end [s] is
+        traced (shared by the members), and ignored with ``land=False`` (no landing)."""
+        key = (n_steps, capacity, land)
         if key in self._chunks:
             return self._chunks[key]
-        step = build_step(self.sim, t_end=t_end, neighbour_update=self._neighbour_update)
 
-        def member_chunk(state, nbrs, params):
-            return rollout(step, state, nbrs, params, n_steps, checkpoint_every=0)
+        step = build_step(self.sim, neighbour_update=self._neighbour_update)
 
-        batched = jax.vmap(member_chunk, in_axes=(0, 0, None), axis_name=MEMBER)
+        def member_chunk(state, nbrs, params, t_end):
+            return rollout(partial(step, end=t_end if land else None), state, nbrs,
+                           params, n_steps, checkpoint_every=0)
+
+        batched = jax.vmap(member_chunk, in_axes=(0, 0, None, None), axis_name=MEMBER)
         if self.mesh is not None:
             batched = jax.shard_map(
-                batched, mesh=self.mesh, in_specs=(P(AXIS), P(AXIS), P()),
+                batched, mesh=self.mesh, in_specs=(P(AXIS), P(AXIS), P(), P()),
                 out_specs=(P(AXIS), P(AXIS), P(AXIS), P(AXIS)), check_vma=False,
             )
         fn = jax.jit(batched)
@@ -327,6 +331,7 @@ class Ensemble:
         nbrs = self._place_lists(template, host_state.particles.r)
         records = [RunRecords([p.name for p in self.scenes[0].probes]) for _ in range(b_real)]
         counters = LoopCounters()
+        t_end_traced = jnp.asarray(t_end, self.dtype)
         compile_s = 0.0
         t0 = _time.perf_counter()
         while True:
@@ -334,9 +339,10 @@ class Ensemble:
             if np.all(finished(t_host, t_end, self.dtype)):
                 break
             cap = (template.max_occupancy, template.cell_list_capacity)
-            chunk = self._chunk_fn(t_end, chunk_steps, cap)
+            chunk = self._chunk_fn(chunk_steps, cap)
             before = self._executables.compile_seconds
-            new_state, new_nbrs, infos, pvals = self._executables(chunk, state, nbrs, params)
+            new_state, new_nbrs, infos, pvals = self._executables(chunk, state, nbrs, params,
+                                                                  t_end_traced)
             compile_s += self._executables.compile_seconds - before
             overflow = self._fetch(new_nbrs.did_buffer_overflow)
             if np.any(overflow):

@@ -72,10 +72,12 @@ def make_step(
     kind: the particle kinds, fixed for the run (they decide what code is built);
     wall_of: for each dummy, its nearest wall particle (docs/method.md §6.2); probes: what to
     record; t_end: if given, the last step is shortened to land on it and later steps do
-    nothing. neighbour_update: ``(r, nbrs) -> nbrs`` used instead of ``search.update`` (r
-    unshifted, [m]); jisph.ensemble passes one that decides rebuild-or-not once for a vmapped
-    batch. body: the rigid body's static description, required when kind has BODY particles
-    (then ``state.body`` carries its traced state, see :mod:`jisph.rigid`).
+    nothing; the step's own ``end`` argument overrides it, and may be traced (one executable
+    for every end time). neighbour_update: ``(r, nbrs) -> nbrs`` used instead of
+    ``search.update`` (r unshifted, [m]); jisph.ensemble passes one that decides
+    rebuild-or-not once for a vmapped batch. body: the rigid body's static description,
+    required when kind has BODY particles (then ``state.body`` carries its traced state, see
+    :mod:`jisph.rigid`).
     pack_pairs: pack the pairs inside the support 2h into fewer slots once per step, for the
     PPE, the corrector and DS (the skinned list has ~2.5× more slots than pairs inside 2h, and
     the PCG solve is most of a step). None: pack from PACK_MIN_PARTICLES particles on; below,
@@ -117,10 +119,10 @@ def make_step(
         return tc.time_step(p.u, lay.fluid, None if gravity is None else body_force(t),
                             courant=model.courant, dx=dx, h=h, nu=nu, dt_max=physics.dt_max)
 
-    def landing(t, dt_nominal):
-        if t_end is None:
+    def landing(t, dt_nominal, end):
+        if end is None:
             return jnp.asarray(True), dt_nominal
-        return tc.land_on_end(t, dt_nominal, t_end, dtype)
+        return tc.land_on_end(t, dt_nominal, end, dtype)
 
     def support_pairs(r, nbrs):
         """Pairs inside 2h, packed (the slots set every pair sum's cost). A row with
@@ -166,7 +168,7 @@ def make_step(
             p_new = jnp.maximum(p_new, 0.0)
         return p_new, info, wc, near
 
-    def step(state: SimState, nbrs, params: Model):
+    def step(state: SimState, nbrs, params: Model, end=t_end):
         if not model.same_scheme(params):
             raise ValueError(f"the step was built for {model.describe()} ({model.name}); it got "
                              f"{params.describe()} ({params.name}), which differs in more than "
@@ -174,7 +176,7 @@ def make_step(
         pn = state.particles
         t = state.t
         dt_nominal, dt_limit = time_step(pn, t)
-        active, dt = landing(t, dt_nominal)
+        active, dt = landing(t, dt_nominal, end)
         fastest = jnp.argmax(jnp.where(lay.fluid, jnp.linalg.norm(pn.u, axis=1), -1.0))
 
         # 0–1: neighbours and ECS ingredients at level n (three passes: not worth packing)

@@ -346,6 +346,11 @@ def test_compile_time_is_reported_apart_from_the_run():
     assert again.wall_seconds > 0 and again.steps == first.steps
     assert np.array_equal(first.state.particles.r, again.state.particles.r)
     assert again.steps_per_second == pytest.approx(again.steps / again.wall_seconds)
+    # t_end is traced: a run to another end uses the same executable, and lands on its end
+    other = sim.run(0.0173, chunk_steps=3, progress=False)
+    assert other.compile_seconds == 0.0 and len(sim._chunks) == 1
+    assert float(other.state.t) == pytest.approx(0.0173, rel=1e-12)
+    assert np.all(np.diff(np.asarray(other.time)) > 0)
 
 
 def test_a_custom_scene_gets_the_built_in_time_step_cap():
