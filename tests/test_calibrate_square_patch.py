@@ -48,3 +48,24 @@ def test_alpha_ds_gradient_against_reference_centre_pressure():
     assert res.loss <= res.initial_loss
     assert 0.0 < res.value("alpha_ds") < 1.0
     assert res.history["alpha_ds"][0] == pytest.approx(0.6)
+
+
+def test_cli_fits_kappa_against_the_patch_reference(tmp_path, capsys):
+    import json
+
+    from jisph.cli import main
+
+    rc = main(["calibrate", "square-patch", "--model", "MODEL4", "--fit", "kappa",
+               "--kappa0", "0.35", "--dx", str(1.0 / 12), "--dt", "2e-3", "--steps", "8",
+               "--iters", "4", "--out", str(tmp_path)])
+    assert rc == 0
+    out = json.loads((tmp_path / "result.json").read_text())
+    assert out["fit"] == "kappa" and out["start"] == 0.35
+    assert out["fitted"] > 0.37 and out["rmse_fitted"] < out["rmse_start"]  # towards κ ≈ 0.51
+    printed = capsys.readouterr().out
+    assert "kappa 0.35 ->" in printed and "dL/dkappa" in printed
+    assert main(["calibrate", "square-patch", "--fit", "kappa", "--twin", "0.85",
+                 "--out", str(tmp_path)]) == 2
+    assert "--twin ALPHA makes a twin at another alpha_ds" in capsys.readouterr().err
+    assert main(["calibrate", "square-patch", "--model", "MODEL1", "--out", str(tmp_path)]) == 2
+    assert "has no DS" in capsys.readouterr().err
