@@ -61,6 +61,8 @@ def test_cli_fits_kappa_against_the_patch_reference(tmp_path, capsys):
     assert rc == 0
     out = json.loads((tmp_path / "result.json").read_text())
     assert out["fit"] == "kappa" and out["start"] == 0.35
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert manifest["command"].startswith("jisph calibrate square-patch") and manifest["commit"]
     assert out["fitted"] > 0.37 and out["rmse_fitted"] < out["rmse_start"]  # towards κ ≈ 0.51
     printed = capsys.readouterr().out
     assert "kappa 0.35 ->" in printed and "dL/dkappa" in printed

@@ -58,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "reproduce":
             return reproduce_cli.run(args, argv)
         if args.command == "calibrate":
-            return calibrate_cli.run(args)
+            return calibrate_cli.run(args, argv)
         if args.command == "plot":
             from jisph.plotting import animate, plot_frames, plot_probes
 

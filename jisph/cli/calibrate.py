@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import jax
@@ -51,12 +52,14 @@ def add_parser(sub) -> None:
     c.add_argument("--out", default="out/calibrate", help="output directory")
 
 
-def run(args) -> int:
-    """Run ``jisph calibrate`` from parsed arguments."""
+def run(args, argv: list[str] | None = None) -> int:
+    """Run ``jisph calibrate`` from parsed arguments (argv: the command line, for the
+    manifest)."""
     if args.dtype == "float64":
         jax.config.update("jax_enable_x64", True)
     from jisph.calibrate import calibrate, twin_target
     from jisph.driver import Simulation
+    from jisph.manifest import write_manifest
     from jisph.model import PARAMETERS, get_model
     from jisph.plotting import plot_calibration
     from jisph.scenes import build_scene
@@ -122,6 +125,8 @@ def run(args) -> int:
     }
     (out / "result.json").write_text(json.dumps(summary, indent=2, default=repr))
     png = plot_calibration(res, out / "calibration.png")
+    write_manifest(out, command="jisph " + " ".join(argv if argv is not None else sys.argv[1:]),
+                   **{k: summary[k] for k in ("fit", "start", "fitted", "n_steps", "dtype")})
     print(f"{name} {start:g} -> {res.value(name):.5f}; loss {res.initial_loss:.6g} -> "
           f"{res.loss:.6g} Pa²; RMSE {before:.3f} -> {after:.3f} Pa "
           f"({res.iterations} iterations, {res.wall_seconds:.1f} s)")
