@@ -85,6 +85,9 @@ def main(argv=None) -> int:
     ap.add_argument("--gradient-mode", action="store_true",
                     help="fit through Model.gradient_mode() (DS's switch smoothed; "
                          "docs/method.md §8), evaluate with the model itself")
+    ap.add_argument("--ds-width", type=float, default=0.01,
+                    help="with --gradient-mode: the smoothing width of DS's switch (MODEL3 "
+                         "wants 0.004, docs/usage.md)")
     ap.add_argument("--out", default="experiments/out/calibrate_alpha")
     args = ap.parse_args(argv)
     model = get_model(args.model)
@@ -103,7 +106,9 @@ def main(argv=None) -> int:
     iters = args.iters or iters
     train_t = args.train_t or train_t
     eval_t = args.eval_t or eval_t
-    fit_model = model.gradient_mode() if args.gradient_mode else model
+    if not args.ds_width > 0:
+        raise SystemExit(f"--ds-width = {args.ds_width} must be > 0")
+    fit_model = model.gradient_mode(ds_width=args.ds_width) if args.gradient_mode else model
     alpha0 = model.alpha_ds if args.alpha0 is None else args.alpha0
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
