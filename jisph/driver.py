@@ -150,8 +150,7 @@ class Simulation:
     def chunk_fn(self, n_steps: int):
         """Jitted ``(state, nbrs, model, t_end) -> (state, nbrs, infos, probes)`` over n_steps,
         the last step landing on ``t_end`` [s] (a scalar of the simulation's dtype). t_end is
-        traced, so runs of one simulation to any end share one executable per chunk length,
-        and so do simulations of the same scene and model through JAX's compilation cache."""
+        traced, so runs of one simulation to any end share one executable per chunk length."""
         if n_steps not in self._chunks:
             step = self.make_step()
 
