@@ -21,7 +21,7 @@ DS_DIRECTIONS = ("pre_corrector", "velocity")
 GC_SAFEGUARDS = ("identity", "blend")
 WALL_ROWS = ("lumped", "plain")
 GC_DENSITIES = ("rho0", "summation", "oger")
-WALL_CONTACTS = ("continued", "solved")
+WALL_CONTACTS = ("continued", "solved", "compressive")
 SURFACE_DIVR_DRY = ("include", "exclude")
 WALL_FLUXES = ("body_force", "all")
 WALL_CONTINUATIONS = ("one_sided", "gradient")
@@ -108,8 +108,12 @@ class Model:
         added to the wall's; default) or ``"plain"`` (dummy columns dropped), see ppe.System.
     wall_contact: a wall particle with a free-surface fluid particle in its support:
         ``"continued"`` (default: not solved for, it takes the pressure continued from the
-        fluid, so a receding film is never held by tension; docs/method.md §6.2) or
-        ``"solved"`` (an unknown like the rest of the wall; quieter in still water).
+        fluid, so a receding film is never held by tension; docs/method.md §6.2),
+        ``"solved"`` (an unknown like the rest of the wall; quieter in still water) or
+        ``"compressive"`` (every boundary particle with fluid in its support, dry or at the
+        contact line, is solved for; those that come out under tension are given the continued
+        pressure and the PPE is solved again, once: a wall that pushes back a film or a jet
+        running into it and never holds one that leaves; docs/method.md §6.2).
     wall_flux: with lumped wall rows, which part of a fluid–boundary pair term of the HS source
         the wall row carries: ``"body_force"`` (default: the part Δt·b of u* that the body force
         adds, so that the hydrostatic field stays the exact solution; the rest of the relative

@@ -161,12 +161,25 @@ def density_and_surface(pr: Pairs, m: Array, lay: Layout, *, beta, rho0: float, 
 def ppe_unknowns(pr: Pairs, surface: Array, lay: Layout, *, wall_contact: str) -> Array:
     """Rows solved for: PPE particles off the surface; with ``wall_contact="continued"`` not the
     boundary particles at the contact line (a free-surface fluid particle in their support),
-    which take the pressure continued from the fluid, like a dry wall (docs/method.md §6.2)."""
+    which take the pressure continued from the fluid, like a dry wall; with ``"compressive"``
+    also every dry boundary particle with fluid in its support, the candidates that
+    :func:`pulling_walls` may release (docs/method.md §6.2)."""
     unknown = lay.in_ppe & ~surface
     if lay.has_walls and wall_contact == "continued":
         at_surface = jnp.any(ops.gather(surface & lay.solved, pr.j) & pr.valid, axis=1)
         unknown = unknown & ~(lay.boundary & at_surface)
+    elif lay.has_walls and wall_contact == "compressive":
+        wet = jnp.any(ops.gather(lay.fluid, pr.j) & pr.valid, axis=1)
+        unknown = unknown | (lay.boundary & lay.in_ppe & wet)
     return unknown
+
+
+def pulling_walls(p: Array, unknown: Array, pr: Pairs, surface: Array, lay: Layout) -> Array:
+    """The boundary particles of a ``"compressive"`` solve that came out under tension (p < 0)
+    and are not a wet wall under the fluid (a contact-line or dry one): a wall pushes, it does
+    not hold a film or a jet (docs/method.md §6.2)."""
+    held = ppe_unknowns(pr, surface, lay, wall_contact="continued")
+    return lay.boundary & unknown & ~held & (p < 0.0)
 
 
 def lumped_pair_weights(pr: Pairs, unknown: Array, lay: Layout, *, laplacian: str, kappa):

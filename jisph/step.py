@@ -139,12 +139,6 @@ def make_step(
                        body_st):
         """PPE assembly and solve at r*; returns (p^{n+1}, solve info, continuation, mirror
         rows)."""
-        unknown = sg.ppe_unknowns(pr, surface, lay, wall_contact=model.wall_contact)
-        pw = (sg.lumped_pair_weights(pr, unknown, lay, laplacian=model.laplacian,
-                                     kappa=params.kappa_value) if lump else None)
-        source = sg.ppe_source(pr, u_star, pn, e, d_n, dt, lay, rho0=rho0, pair_weight=pw,
-                               ecs=model.ecs, density_relaxation=model.density_relaxation,
-                               g=g, wall_flux=model.wall_flux)
         a = ops.laplacian_weights(
             pr, model.laplacian, m=pn.m, rho=rho_s, rho0=rho0, kappa=params.kappa_value, h=h
         )
@@ -152,18 +146,40 @@ def make_step(
         if model.surface_mirror:
             near, mirror = sg.mirror_diagonal(pr, a, surface, pn.m, lay, kappa=params.kappa_value,
                                               rho0=rho0, lattice_hl=lattice["d2w_minus_f"])
-        system = sg.ppe_system(pr, a, unknown, lay, lump=lump, mirror=mirror)
-        offset = sg.dummy_offsets(r_star, g, lay, body_st, rho0=rho0)
-        wc = None
-        if lay.has_walls:  # dry boundary is Dirichlet at the fluid's continued pressure (p^n)
-            wc = sg.wall_continuation(pr, pn.m, system.unknown, lay, rho0=rho0,
-                                      det_min=model.det_min, g=g, body_state=body_st,
-                                      mode=model.wall_continuation)
-            offset = jnp.where(wc.dry, sg.continue_pressure(wc, pr, pn.p, r_star, lay), offset)
-        p_new, info = ppe.solve(system, source, offset, pn.p, tol=tol, maxiter=physics.cg_maxiter,
-                                mean_of=lay.fluid, preconditioner=preconditioner,
-                                warm_start=physics.cg_warm_start,
-                                coarse=None if grid is None else (grid.cells(r_star), grid))
+
+        def solve_for(unknown, x0):
+            pw = (sg.lumped_pair_weights(pr, unknown, lay, laplacian=model.laplacian,
+                                         kappa=params.kappa_value) if lump else None)
+            source = sg.ppe_source(pr, u_star, pn, e, d_n, dt, lay, rho0=rho0, pair_weight=pw,
+                                   ecs=model.ecs, density_relaxation=model.density_relaxation,
+                                   g=g, wall_flux=model.wall_flux)
+            system = sg.ppe_system(pr, a, unknown, lay, lump=lump, mirror=mirror)
+            offset = sg.dummy_offsets(r_star, g, lay, body_st, rho0=rho0)
+            wc = None
+            if lay.has_walls:  # dry boundary is Dirichlet at the fluid's continued pressure (p^n)
+                wc = sg.wall_continuation(pr, pn.m, system.unknown, lay, rho0=rho0,
+                                          det_min=model.det_min, g=g, body_state=body_st,
+                                          mode=model.wall_continuation)
+                offset = jnp.where(wc.dry, sg.continue_pressure(wc, pr, pn.p, r_star, lay),
+                                   offset)
+            p_new, info = ppe.solve(system, source, offset, x0, tol=tol,
+                                    maxiter=physics.cg_maxiter, mean_of=lay.fluid,
+                                    preconditioner=preconditioner,
+                                    warm_start=physics.cg_warm_start,
+                                    coarse=None if grid is None else (grid.cells(r_star), grid))
+            return p_new, info, wc
+
+        unknown = sg.ppe_unknowns(pr, surface, lay, wall_contact=model.wall_contact)
+        p_new, info, wc = solve_for(unknown, pn.p)
+        if lay.has_walls and model.wall_contact == "compressive":
+            # one pass of the active set p_wall >= 0: release the walls that pull, solve again
+            pull = sg.pulling_walls(p_new, unknown, pr, surface, lay)
+            first = info
+            p_new, info, wc = jax.lax.cond(jnp.any(pull),
+                                           lambda: solve_for(unknown & ~pull, p_new),
+                                           lambda: (p_new, info, wc))
+            info = info._replace(iterations=info.iterations + jnp.where(
+                jnp.any(pull), first.iterations, 0))
         if model.clamp_negative:
             p_new = jnp.maximum(p_new, 0.0)
         return p_new, info, wc, near

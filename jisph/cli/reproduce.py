@@ -96,7 +96,8 @@ def add_parser(sub) -> None:
     fc.add_argument("--out", default="out/floating", help="output directory")
     db = what.add_parser("dam-break", help=SCENE_HELP["dam-break"])
     db.add_argument("--models", default=",".join(PRESETS))
-    db.add_argument("--lod", type=int, default=40, help="a/dx (default 40: 3 200 fluid particles)")
+    db.add_argument("--lod", type=float, default=40,
+                    help="a/dx, need not be whole (default 40: 3 200 fluid particles)")
     db.add_argument("--T", type=float, default=3.0, help="end, T = t sqrt(2g/a) (default 3)")
     db.add_argument("--a", type=float, default=0.146, help="column width [m] (default 0.146)")
     _set(db)

@@ -42,7 +42,7 @@ def front_error(t_dimless, z, source_t, source_z):
     return float(np.mean(np.abs(zi - source_z[ok]) / source_z[ok]))
 
 
-def run_model(name: str, lod: int, t_end: float, a: float, overrides: dict, out: Path) -> dict:
+def run_model(name: str, lod: float, t_end: float, a: float, overrides: dict, out: Path) -> dict:
     model = get_model(name, **overrides)
     scene = db.build(h_over_dx=model.h_over_dx, a=a, dx=a / lod)
     sim = Simulation(scene, model)
@@ -79,7 +79,7 @@ def run_model(name: str, lod: int, t_end: float, a: float, overrides: dict, out:
     return row
 
 
-def reproduce(out: str | Path, *, models: Sequence[str] = tuple(PRESETS), lod: int = 40,
+def reproduce(out: str | Path, *, models: Sequence[str] = tuple(PRESETS), lod: float = 40,
               T: float = 3.0, a: float = 0.146, overrides: dict | None = None) -> list[dict]:
     """Run ``models`` (float64) at dx = a/lod to T, write the CSVs, the figure and the manifest
     into ``out``; returns the rows of dam_break.csv."""
