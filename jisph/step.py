@@ -146,6 +146,7 @@ def make_step(
         if model.surface_mirror:
             near, mirror = sg.mirror_diagonal(pr, a, surface, pn.m, lay, kappa=params.kappa_value,
                                               rho0=rho0, lattice_hl=lattice["d2w_minus_f"])
+        dummies = sg.dummy_offsets(r_star, g, lay, body_st, rho0=rho0)
 
         def solve_for(unknown, x0):
             pw = (sg.lumped_pair_weights(pr, unknown, lay, laplacian=model.laplacian,
@@ -154,7 +155,7 @@ def make_step(
                                    ecs=model.ecs, density_relaxation=model.density_relaxation,
                                    g=g, wall_flux=model.wall_flux)
             system = sg.ppe_system(pr, a, unknown, lay, lump=lump, mirror=mirror)
-            offset = sg.dummy_offsets(r_star, g, lay, body_st, rho0=rho0)
+            offset = dummies
             wc = None
             if lay.has_walls:  # dry boundary is Dirichlet at the fluid's continued pressure (p^n)
                 wc = sg.wall_continuation(pr, pn.m, system.unknown, lay, rho0=rho0,
@@ -174,12 +175,12 @@ def make_step(
         if lay.has_walls and model.wall_contact == "compressive":
             # one pass of the active set p_wall >= 0: release the walls that pull, solve again
             pull = sg.pulling_walls(p_new, unknown, pr, surface, lay)
+            again = jnp.any(pull)
             first = info
-            p_new, info, wc = jax.lax.cond(jnp.any(pull),
-                                           lambda: solve_for(unknown & ~pull, p_new),
+            p_new, info, wc = jax.lax.cond(again, lambda: solve_for(unknown & ~pull, p_new),
                                            lambda: (p_new, info, wc))
-            info = info._replace(iterations=info.iterations + jnp.where(
-                jnp.any(pull), first.iterations, 0))
+            info = info._replace(
+                iterations=info.iterations + jnp.where(again, first.iterations, 0))
         if model.clamp_negative:
             p_new = jnp.maximum(p_new, 0.0)
         return p_new, info, wc, near
