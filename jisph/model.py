@@ -24,6 +24,7 @@ GC_DENSITIES = ("rho0", "summation", "oger")
 WALL_CONTACTS = ("continued", "solved", "compressive")
 SURFACE_DIVR_DRY = ("include", "exclude")
 WALL_FLUXES = ("body_force", "all")
+WALL_SOURCES = ("relative", "normal")
 WALL_CONTINUATIONS = ("one_sided", "gradient")
 BODY_REACTIONS = ("symmetric", "pairs")
 
@@ -122,6 +123,11 @@ class Model:
         is blind to its own motion along and towards the wall, and a 2dx zigzag of the wall
         pressures grows under a free surface (dam break at a/40: ±300 Pa by 30 ms, a particle
         through the wall at 0.13 s; still water: 5× the pressure noise), docs/method.md §6.2.
+    wall_source: what a boundary row's HS source sees of the fluid's motion besides the body
+        force (with ``wall_flux="body_force"``): ``"relative"`` (default) the whole relative
+        velocity u_b − u_f, like any pair term; ``"normal"`` only its component along the
+        wall's outward normal, so that fluid sliding along a wall is not pushed back by the
+        wall particles ahead of it, which see it approach (docs/method.md §6.2).
     wall_continuation: the pressure of dry and contact-line boundary particles, continued from
         each fluid neighbour f: ``"one_sided"`` (default) the larger of p_f + ∇p_f·(r_b − r_f),
         along the fluid's own gradient (right where the fluid falls freely along the wall), and
@@ -178,6 +184,7 @@ class Model:
     gc_density: str = "rho0"
     wall_contact: str = "continued"
     wall_flux: str = "body_force"
+    wall_source: str = "relative"
     wall_continuation: str = "one_sided"
     body_reaction: str = "symmetric"
 
@@ -191,6 +198,10 @@ class Model:
         _check_choice("wall_contact", self.wall_contact, WALL_CONTACTS)
         _check_choice("surface_divr_dry", self.surface_divr_dry, SURFACE_DIVR_DRY)
         _check_choice("wall_flux", self.wall_flux, WALL_FLUXES)
+        _check_choice("wall_source", self.wall_source, WALL_SOURCES)
+        if self.wall_source == "normal" and self.wall_flux != "body_force":
+            raise ValueError("wall_source = 'normal' needs wall_flux = 'body_force' (got "
+                             f"{self.wall_flux!r}): it acts on the part beside the body force")
         _check_choice("wall_continuation", self.wall_continuation, WALL_CONTINUATIONS)
         _check_choice("body_reaction", self.body_reaction, BODY_REACTIONS)
         _check_range("alpha_ds", self.alpha_ds, 0.0, 1.0, lo_open=True, hi_open=True)

@@ -107,6 +107,14 @@ def density_rate(pr: Pairs, u: Array, m: Array, pair_weight: Array | None = None
     return jnp.sum(term, axis=1)
 
 
+def normal_density_rate(pr: Pairs, u: Array, m: Array, n: Array) -> Array:
+    """:func:`density_rate` with each relative velocity u_ij replaced by its component
+    (u_ij·n_i) n_i along a unit direction n_i (N, 2) per row [kg/(m³ s)] (docs/method.md §6.2)."""
+    un = jnp.sum((u[:, None, :] - gather(u, pr.j)) * n[:, None, :], axis=-1)
+    term = gather(m, pr.j) * pr.f * un * jnp.sum(n[:, None, :] * pr.rij, axis=-1)
+    return jnp.sum(term, axis=1)
+
+
 def hs_source(drho_dt: Array, rho0: float, dt: Array) -> Array:
     """Higher-order source S^HS = −(Dρ/Dt)*/(ρ0 Δt) [1/s²] (docs/method.md §5.1)."""
     return -drho_dt / (rho0 * dt)

@@ -200,19 +200,33 @@ def lumped_pair_weights(pr: Pairs, unknown: Array, lay: Layout, *, laplacian: st
     return jnp.where(~lay.boundary[:, None] & bj & ~held, 1.0, pw)
 
 
+def wall_normals(pr: Pairs, lay: Layout) -> Array:
+    """Outward unit normal of each boundary particle, a dummy taking its wall particle's:
+    minus the kernel gradient summed over its boundary neighbours; (N, 2), zero elsewhere
+    (docs/method.md §6.2)."""
+    bj = ops.gather(lay.boundary, pr.j) & pr.valid
+    s = -jnp.sum(jnp.where(bj[..., None], pr.f[..., None] * pr.rij, 0.0), axis=1)[lay.wall_of]
+    norm = jnp.sqrt(jnp.maximum(jnp.sum(s * s, axis=1, keepdims=True), jnp.finfo(s.dtype).tiny))
+    return jnp.where(lay.boundary[:, None], s / norm, 0.0)
+
+
 def ppe_source(pr: Pairs, u_star: Array, p: Particles, e: Array, d_n: Array, dt, lay: Layout,
                *, rho0: float, pair_weight: Array | None, ecs: bool,
                density_relaxation: float, g: Array | None = None,
-               wall_flux: str = "all") -> Array:
+               wall_flux: str = "all", wall_source: str = "relative") -> Array:
     """S = S_HS (+ S_ECS off the dummies) (+ the density relaxation) (docs/method.md §5.1–5.2).
 
     pair_weight: the lumped wall rows' weights (:func:`lumped_pair_weights`), applied to the
     whole of u* (``wall_flux="all"``) or only to the part Δt·g the body force adds to the solved
-    particles (``"body_force"``, docs/method.md §6.2), the rest entering with weight 1.
+    particles (``"body_force"``, docs/method.md §6.2), the rest entering with weight 1; of that
+    rest a boundary row sees only the normal component with ``wall_source="normal"``.
     """
     if pair_weight is not None and wall_flux == "body_force":
         u_g = jnp.where(lay.solved[:, None], dt * g, 0.0)
         rate = ops.density_rate(pr, u_star - u_g, p.m)
+        if wall_source == "normal":
+            rate_n = ops.normal_density_rate(pr, u_star - u_g, p.m, wall_normals(pr, lay))
+            rate = jnp.where(lay.boundary, rate_n, rate)
         rate = rate + ops.density_rate(pr, u_g, p.m, pair_weight)
     else:
         rate = ops.density_rate(pr, u_star, p.m, pair_weight)
@@ -405,5 +419,5 @@ __all__ = [
     "Correction", "Layout", "WallContinuation", "body_stage", "continue_pressure", "corrector",
     "density_and_surface", "dummy_offsets", "ecs_ingredients", "lumped_pair_weights",
     "make_layout", "mirror_diagonal", "place_body", "ppe_source", "ppe_system", "ppe_unknowns",
-    "predictor", "pressure_gradient", "wall_continuation",
+    "predictor", "pressure_gradient", "pulling_walls", "wall_continuation", "wall_normals",
 ]

@@ -153,7 +153,8 @@ def make_step(
                                          kappa=params.kappa_value) if lump else None)
             source = sg.ppe_source(pr, u_star, pn, e, d_n, dt, lay, rho0=rho0, pair_weight=pw,
                                    ecs=model.ecs, density_relaxation=model.density_relaxation,
-                                   g=g, wall_flux=model.wall_flux)
+                                   g=g, wall_flux=model.wall_flux,
+                                   wall_source=model.wall_source)
             system = sg.ppe_system(pr, a, unknown, lay, lump=lump, mirror=mirror)
             offset = dummies
             wc = None

@@ -11,6 +11,7 @@ import pytest
 import jisph
 from jisph.cli import main
 from jisph.scenes import SceneBuilder, hydrostatic, oscillating_gravity
+from jisph.state import Kind
 
 
 def small(model=jisph.MODEL1, **kw):
@@ -83,6 +84,26 @@ def test_fluid_outside_tank():
     b.add_fluid((0.004, 0.01), (0.1, 0.1))
     with pytest.raises(ValueError, match="walls"):
         b.build()
+
+
+def test_a_tank_off_the_lattice_is_refused_and_the_dam_break_snaps_to_it():
+    """A width that is not a whole number of dx would leave the right wall without wall
+    particles (only the dummies beyond it)."""
+    with pytest.raises(ValueError, match=r"tank width = 0.205 m is 20.5 dx.*nearest: 20 dx"):
+        SceneBuilder(dx=0.01).add_tank(width=0.205, height=0.15)
+    with pytest.raises(ValueError, match="tank height"):
+        SceneBuilder(dx=0.01).add_tank(width=0.2, height=0.155, closed=True)
+    SceneBuilder(dx=0.01).add_tank(width=0.2, height=0.155)  # an open top needs no row
+    from jisph.scenes import dam_break
+
+    dx = 0.2 / 33.333333  # 4a = 133.3 dx: the tank is 133 dx wide
+    scene = dam_break.build(a=0.2, dx=dx)
+    x1 = scene.config["tank"]["width"]
+    assert x1 == pytest.approx(133 * dx)
+    r, kind = np.asarray(scene.r), np.asarray(scene.kind)
+    for x in (0.0, x1):  # both side walls: a wall particle every dx, y = 0 to 99 dx (< 3a)
+        on = (kind == Kind.WALL) & (np.abs(r[:, 0] - x) < 1e-9 * dx)
+        assert on.sum() == 100, (x, on.sum())
 
 
 def test_fluid_outside_every_tank_is_refused():

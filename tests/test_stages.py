@@ -202,6 +202,34 @@ def test_lumped_weights_put_the_wall_flux_in_the_wall_row(tank):
     assert np.allclose(pw[valid & bnd[:, None] & ~bj], 4 * kappa)  # boundary row, fluid partner
 
 
+def test_wall_normals_point_into_the_tank(tank):
+    """Floor (0, 1), left wall (1, 0), right wall (−1, 0) beyond 2h of a corner or a wall's
+    open end, the corners on the diagonal, a dummy its wall particle's; nothing on the fluid.
+    Within 2h of a corner they turn towards the diagonal (by 17.6° one dx from it, measured)."""
+    n = np.asarray(sg.wall_normals(tank["pr"], tank["lay"]))
+    r, kind, wall_of = np.asarray(tank["p0"].r), tank["scene"].kind, tank["scene"].wall_of
+    x1 = tank["scene"].config["tank"]["width"]
+    wall = kind == Kind.WALL
+    eps, far = 1e-9, 2 * tank["sim"].h
+    floor = wall & (np.abs(r[:, 1]) < eps) & (r[:, 0] > far) & (r[:, 0] < x1 - far)
+    top = r[wall, 1].max()  # the walls' open ends turn upwards too
+    side = (r[:, 1] > far) & (r[:, 1] < top - far)
+    left = wall & (np.abs(r[:, 0]) < eps) & side
+    right = wall & (np.abs(r[:, 0] - x1) < eps) & side
+    assert floor.sum() > 10 and left.sum() > 5 and right.sum() > 5
+    np.testing.assert_allclose(n[floor], np.tile([0.0, 1.0], (floor.sum(), 1)), atol=1e-12)
+    np.testing.assert_allclose(n[left], np.tile([1.0, 0.0], (left.sum(), 1)), atol=1e-12)
+    np.testing.assert_allclose(n[right], np.tile([-1.0, 0.0], (right.sum(), 1)), atol=1e-12)
+    corner = wall & (np.abs(r[:, 0]) < eps) & (np.abs(r[:, 1]) < eps)
+    np.testing.assert_allclose(n[corner], [[np.sqrt(0.5), np.sqrt(0.5)]], atol=1e-12)
+    next_to = wall & (np.abs(r[:, 0] - 0.01) < eps) & (np.abs(r[:, 1]) < eps)  # dx = 1 cm
+    tilt = np.degrees(np.arctan2(n[next_to, 0], n[next_to, 1]))
+    np.testing.assert_allclose(tilt, 17.6, atol=0.1)
+    dummy = kind == Kind.DUMMY
+    np.testing.assert_array_equal(n[dummy], n[wall_of[dummy]])
+    np.testing.assert_array_equal(n[kind == Kind.FLUID], 0.0)
+
+
 def test_dummy_offsets_are_hydrostatic(tank):
     p0, lay = tank["p0"], tank["lay"]
     g = jnp.array([0.0, -G])

@@ -3,9 +3,9 @@
 
 A 0.2 m tank at dx = 1 cm holds a film one particle thick on the left half of the floor and a
 jet, a column one particle wide and five high, standing on the right half, both moving at
-v = ±0.2 m/s. The floor under the film passes its own density test (wet), the floor under the
-jet fails it (dry). Every fluid particle is on the free surface (p = 0), so only the wall can
-stop them.
+v = ±0.2 m/s, or sliding along the floor at u = 0.2 m/s. The floor under the film passes its
+own density test (wet), the floor under the jet fails it (dry). Every fluid particle is on the
+free surface (p = 0), so only the wall can stop them.
 """
 
 import jax
@@ -21,8 +21,8 @@ DX = 0.01
 V = 0.2
 
 
-def _one_step(mode: str, v: float):
-    model = get_model("MODEL1", wall_contact=mode)
+def _one_step(mode: str, v: float, *, source: str = "relative", axis: int = 1):
+    model = get_model("MODEL1", wall_contact=mode, wall_source=source)
     b = SceneBuilder(dx=DX, h_over_dx=model.h_over_dx, name="film-and-jet")
     b.add_tank(width=0.2, height=0.08)
     b.add_fluid((DX, DX), (0.09, DX + 1e-9))  # the film
@@ -34,11 +34,15 @@ def _one_step(mode: str, v: float):
     st = sim.initial_state()
     fluid = np.asarray(scene.kind) == 0
     u = np.asarray(st.particles.u).copy()
-    u[fluid, 1] = v
+    u[fluid, axis] = v
     st = st._replace(particles=st.particles._replace(u=jnp.asarray(u)))
     out = jax.jit(sim.make_step())(st, sim.nbrs, sim.model)[0]
     r = np.asarray(st.particles.r)
-    uy = np.asarray(out.particles.u)[:, 1]
+    u_out = np.asarray(out.particles.u)
+    if axis == 0:  # sliding: the film's front, the last particles before x = 0.09
+        front = fluid & (r[:, 0] > 0.07) & (r[:, 0] < 0.1)
+        return u_out[front]
+    uy = u_out[:, 1]
     film = fluid & (r[:, 0] < 0.1) & (r[:, 0] > 0.03) & (r[:, 0] < 0.07)  # away from its ends
     jet = fluid & (r[:, 0] > 0.1)
     jet_foot = jet & (r[:, 1] < 1.5 * DX)
@@ -48,8 +52,12 @@ def _one_step(mode: str, v: float):
 @pytest.fixture(scope="module")
 def steps():
     jax.config.update("jax_enable_x64", True)
-    return {(mode, v): _one_step(mode, v) for mode in ("continued", "compressive")
-            for v in (-V, V)}
+    out = {(mode, v): _one_step(mode, v) for mode in ("continued", "compressive")
+           for v in (-V, V)}
+    out[("normal", -V)] = _one_step("compressive", -V, source="normal")
+    for source in ("relative", "normal"):
+        out[(source, "slide")] = _one_step("compressive", V, source=source, axis=0)
+    return out
 
 
 def test_a_continued_wall_lets_surface_fluid_run_into_it(steps):
@@ -72,6 +80,33 @@ def test_a_compressive_wall_holds_nothing_that_leaves_it(steps):
     np.testing.assert_allclose(leaving, V, rtol=1e-9)
 
 
+def test_a_wall_that_sees_only_the_normal_approach_still_pushes_back(steps):
+    film, jet, _ = steps[("normal", -V)]
+    # the same to 3e-6: a falling film approaches the floor along its normal
+    np.testing.assert_allclose(film, steps[("compressive", -V)][0], rtol=1e-5)
+    assert np.all(jet > -0.7 * V)  # measured -0.63 V, as with the relative velocity
+
+
+def test_the_relative_velocity_drags_a_front_sliding_along_a_wall(steps):
+    """The floor particles ahead of the front see it approach: they push it back and up."""
+    front = steps[("relative", "slide")]
+    assert front[:, 0].min() < 0.96 * V  # measured 0.947 V
+    assert front[:, 1].max() > 0.1 * V  # measured 0.116 V, lifted off the floor
+
+
+def test_the_normal_approach_lets_a_front_slide_along_a_wall(steps):
+    front = steps[("normal", "slide")]
+    np.testing.assert_allclose(front[:, 0], V, rtol=1e-9)
+    np.testing.assert_allclose(front[:, 1], 0.0, atol=1e-9 * V)
+
+
 def test_wall_contact_choices_are_named():
     with pytest.raises(ValueError, match="wall_contact"):
         get_model("MODEL1", wall_contact="sticky")
+
+
+def test_wall_source_choices_are_named():
+    with pytest.raises(ValueError, match="wall_source"):
+        get_model("MODEL1", wall_source="tangential")
+    with pytest.raises(ValueError, match="wall_flux"):
+        get_model("MODEL1", wall_source="normal", wall_flux="all")

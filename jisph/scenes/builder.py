@@ -173,12 +173,22 @@ class SceneBuilder:
         self, *, width: float, height: float, x0: float = 0.0, y0: float = 0.0, closed=False
     ):
         """A rectangular tank [m]: wall particles on x = x0, x = x0+width (up to y0+height) and
-        y = y0, with ceil(2h/dx) − 1 dummy layers outside; ``closed`` adds a lid at y0+height
+        y = y0 (width, and height if closed, a whole number of dx), with ceil(2h/dx) − 1 dummy
+        layers outside; ``closed`` adds a lid at y0+height
         (a closed box has no free surface unless the fluid leaves room; its pressure then keeps
         its mean, docs/method.md §5.6). Several tanks may be added; each fluid particle must
         start inside one of them."""
         if not width > 0 or not height > 0:
             raise ValueError(f"tank width = {width} and height = {height} must be > 0 (metres)")
+        # the walls are rows of the dx lattice started at x0: a side wall off the lattice
+        # would get no wall particles, only the dummy layers beyond it
+        for name, length in (("width", width), ("height", height))[: 2 if closed else 1]:
+            cells = length / self.dx
+            if abs(cells - round(cells)) > 1e-6:
+                raise ValueError(
+                    f"tank {name} = {length:.9g} m is {cells:.6g} dx: it must be a whole number "
+                    f"of dx = {self.dx:.9g} m, so that the lattice puts a wall on both sides "
+                    f"(nearest: {round(cells)} dx = {round(cells) * self.dx:.9g} m)")
         wall, dum = tank_particles(x0, y0, width, height, self.dx, self.layers, closed=closed)
         x1, y1 = x0 + width, y0 + height
         self._blocks.append(_Block(r=wall, kind=Kind.WALL, u=np.zeros_like(wall)))

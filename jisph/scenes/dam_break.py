@@ -37,8 +37,9 @@ def build(
     headroom: float | None = None,
     closed: bool = False,
 ) -> Scene:
-    """The dam break with column width ``a`` [m] (height 2a, tank 4a × 3a); dx defaults to
-    a/40 (3 200 fluid particles). dt_max caps the adaptive step, default
+    """The dam break with column width ``a`` [m] (height 2a, tank 4a × 3a, its width, and with
+    the lid its height, rounded to a whole number of dx); dx defaults to a/40 (3 200 fluid
+    particles). dt_max caps the adaptive step, default
     0.05·dx/sqrt(2 g a) (the hydrostatic tank's cap for the column's depth 2a). headroom [m]:
     how far above the tank's walls (3a) the neighbour search reaches, default a + 2 dx; past
     T ≈ 3 the surge climbs the right wall and its spray can rise further, which stops a run as
@@ -59,7 +60,9 @@ def build(
         raise ValueError(f"headroom = {headroom} must be in [0, 10 a = {10 * a}] (metres)")
     if a < 8 * dx:
         raise ValueError(f"dx = {dx} is too coarse: the column width a = {a} needs >= 8 dx")
-    width, height = 4 * a, 3 * a
+    # the tank's walls must lie on the particle lattice (SceneBuilder.add_tank)
+    width = round(4 * a / dx) * dx
+    height = round(3 * a / dx) * dx if closed else 3 * a
     b = SceneBuilder(dx=dx, h_over_dx=h_over_dx, name="dam-break")
     b.add_tank(width=width, height=height, closed=closed)
     b.add_fluid((dx, dx), (a + 1e-9 * dx, 2 * a + 1e-9 * dx))
