@@ -147,14 +147,15 @@ def make_step(
             near, mirror = sg.mirror_diagonal(pr, a, surface, pn.m, lay, kappa=params.kappa_value,
                                               rho0=rho0, lattice_hl=lattice["d2w_minus_f"])
         dummies = sg.dummy_offsets(r_star, g, lay, body_st, rho0=rho0)
+        normals = (sg.wall_normals(pr, lay) if lump and model.wall_source == "normal"
+                   else None)  # once per step: the compressive walls' second solve reuses it
 
         def solve_for(unknown, x0):
             pw = (sg.lumped_pair_weights(pr, unknown, lay, laplacian=model.laplacian,
                                          kappa=params.kappa_value) if lump else None)
             source = sg.ppe_source(pr, u_star, pn, e, d_n, dt, lay, rho0=rho0, pair_weight=pw,
                                    ecs=model.ecs, density_relaxation=model.density_relaxation,
-                                   g=g, wall_flux=model.wall_flux,
-                                   wall_source=model.wall_source)
+                                   g=g, wall_flux=model.wall_flux, normals=normals)
             system = sg.ppe_system(pr, a, unknown, lay, lump=lump, mirror=mirror)
             offset = dummies
             wc = None
