@@ -1,5 +1,6 @@
 """Execute the notebooks in place (nbclient, kernel python3), so that the stored copies carry
-their outputs and figures; tests/test_notebooks.py re-executes them and fails on an error.
+their outputs and figures; the tests re-execute them (tests/notebook_runner.py) and fail on an
+error.
 
     python experiments/execute_notebooks.py              # all of notebooks/
     python experiments/execute_notebooks.py notebooks/01_quickstart.ipynb

@@ -18,7 +18,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from jisph import energy
-from jisph import operators as ops
 from jisph._version import __version__
 from jisph.kernel import lattice_sum
 from jisph.model import MODEL1, Model
@@ -117,17 +116,9 @@ class Simulation:
             surface=jnp.zeros((n,), bool),
         )
         self.nbrs = self.search.allocate(self.particles.r)
-        self._check_free_surface()
         self._chunks: dict = {}
         self._executables = Executables()
         self._extra_capacity = 0
-
-    def _check_free_surface(self) -> None:
-        """Keep the initial summation density; a domain without any free surface is allowed:
-        the PPE then keeps each closed volume's mean pressure (docs/method.md §5.6)."""
-        pr = ops.make_pairs(self.particles.r, self.nbrs.idx, self.h)
-        rho = ops.summation_density(pr, self.particles.m, self.h)
-        self.initial_density = np.asarray(rho)
 
     def initial_state(self) -> SimState:
         body = None

@@ -20,6 +20,7 @@ Why this set-up (each choice measured on loss scans in α_ds in steps of 0.0125)
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from notebook_runner import execute
 
 from jisph.calibrate import (
     calibrate,
@@ -101,3 +102,9 @@ def test_cli_calibrate(tmp_path, capsys):
     rows = np.loadtxt(tmp_path / "loss.csv", delimiter=",", skiprows=1)
     assert rows.shape == (2, 4)
     assert "alpha_ds 0.6 ->" in capsys.readouterr().out
+
+
+def test_calibrate_notebook_runs():
+    """notebooks/02_calibrate_alpha.ipynb is this file's twin experiment: run after it, its
+    kernel loads the compiled ensemble loss and gradient instead of compiling them again."""
+    execute("02_calibrate_alpha")

@@ -1,26 +1,30 @@
-"""The notebooks execute top to bottom (nbclient, kernel python3) without an error.
+"""The notebooks are stored executed, and each executes top to bottom without an error.
 
-Each is sized to run in under a minute on a 2-core CPU (compile included); the per-cell
-timeout is generous so that a loaded CI machine does not fail them spuriously.
+Each is sized to run in under a minute on a 2-core CPU (compile included). Each is executed by
+the test file that compiles what it uses (tests/notebook_runner.py): 01_quickstart here.
 """
 
-import time
 from pathlib import Path
 
 import nbformat
 import pytest
+from notebook_runner import NOTEBOOKS, execute
 
-nbclient = pytest.importorskip("nbclient")
+pytest.importorskip("nbclient")
 
-NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
-
-
-def test_notebooks_exist():
-    names = {p.name for p in NOTEBOOKS}
-    assert {"01_quickstart.ipynb", "02_calibrate_alpha.ipynb", "03_ensembles.ipynb"} <= names
+PATHS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
 
 
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+def test_notebooks_exist_and_each_is_executed_by_a_test_file():
+    names = {p.stem for p in PATHS}
+    assert {"01_quickstart", "02_calibrate_alpha", "03_ensembles"} <= names
+    assert set(NOTEBOOKS) == names  # every notebook is executed somewhere
+    tests = Path(__file__).parent
+    for stem, where in NOTEBOOKS.items():
+        assert f'execute("{stem}")' in (tests / where).read_text(), (stem, where)
+
+
+@pytest.mark.parametrize("path", PATHS, ids=[p.stem for p in PATHS])
 def test_notebooks_are_stored_executed(path):
     """Readers see the results without running them (experiments/execute_notebooks.py): every
     code cell was run, none failed, and the figures are there."""
@@ -32,17 +36,5 @@ def test_notebooks_are_stored_executed(path):
     assert any("image/png" in o.get("data", {}) for o in outputs)
 
 
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
-def test_notebook_runs(path):
-    nb = nbformat.read(path, as_version=4)
-    client = nbclient.NotebookClient(
-        nb, kernel_name="python3", timeout=240,
-        resources={"metadata": {"path": str(path.parent)}},
-    )
-    t0 = time.perf_counter()
-    client.execute()
-    elapsed = time.perf_counter() - t0
-    errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
-              if o.get("output_type") == "error"]
-    assert not errors
-    print(f"{path.name}: {elapsed:.1f} s")
+def test_quickstart_notebook_runs():
+    execute("01_quickstart")

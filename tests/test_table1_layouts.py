@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 import pytest
+from notebook_runner import execute
 
 from jisph.reproduce.table1 import run_case
 from jisph.reproduce.table1_layouts import reproduce_layouts
@@ -76,3 +77,8 @@ def test_a_failing_member_is_dropped_and_named(tmp_path, monkeypatch):
     summary = reproduce_layouts(tmp_path, n_layouts=3, models=("MODEL3",), cases=("CASE4",),
                                 max_dropped=0, **KW)
     assert summary[0]["status"] == "unstable" and "member 1" in summary[0]["error"]
+
+
+def test_ensembles_notebook_runs():
+    """notebooks/03_ensembles.ipynb ends with this file's Table 1 over two layouts."""
+    execute("03_ensembles")
