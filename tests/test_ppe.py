@@ -1,6 +1,8 @@
 """PPE: a manufactured Poisson problem with Dirichlet and Neumann parts, the PCG solver's
 reporting, and its implicit derivative (docs/method.md §5.5)."""
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -53,6 +55,39 @@ def exact_gradient(r):
     )
 
 
+@functools.partial(jax.jit, static_argnames=("h", "kappa", "rho0"))
+def _assemble(rj, idx, m, bnd, grad, *, h, kappa, rho0):
+    """The pair weights and the source of manufactured(), compiled as one function per size
+    (op by op, each size cost dozens of small compiles)."""
+    pr = ops.make_pairs(rj, idx, h)
+    a = ops.laplacian_weights(
+        pr, "hl", m=m, rho=jnp.full(rj.shape[0], rho0), rho0=rho0, kappa=kappa, h=h
+    )
+    bj = ops.gather(bnd, pr.j)
+    a = jnp.where(bnd[:, None] & bj, 0.0, a)
+    pw = jnp.where(bnd[:, None] == bj, 1.0, jnp.where(bnd[:, None], 2.0, 0.0))
+    return a, pr.j, -ops.density_rate(pr, grad, m, pw) / rho0
+
+
+@functools.cache
+def _compiled_solve(lump: bool, grid, options: tuple):
+    def run(system, cells, *args):
+        coarse = None if grid is None else (cells, grid)
+        return ppe.solve(system._replace(lump=lump), *args, coarse=coarse, **dict(options))
+
+    return jax.jit(run)
+
+
+def solve(system, source, offset, x0, *, coarse=None, **options):
+    """ppe.solve compiled as one function (its options and coarse grid static): what the tests
+    call unless they differentiate through it."""
+    cells, grid = (None, None) if coarse is None else coarse
+    if grid is not None:
+        grid = grid._replace(origin=tuple(float(v) for v in grid.origin))
+    return _compiled_solve(system.lump, grid, tuple(sorted(options.items())))(
+        system._replace(lump=None), cells, source, offset, x0)
+
+
 def manufactured(n: int, kappa: float):
     """Unit square: Neumann ∂p/∂n = 0 on x = 0 and y = 0 through wall particles with two dummy
     layers slaved to them (the step's lumped wall rows); Dirichlet ghosts (exact values) on
@@ -78,22 +113,15 @@ def manufactured(n: int, kappa: float):
     h = H_OVER_DX * dx
     rj = jnp.asarray(r)
     search = NeighbourSearch(cutoff=2 * h, skin=0.0, lower=tuple(r.min(0)), upper=tuple(r.max(0)))
-    pr = ops.make_pairs(rj, search.allocate(rj).idx, h)
     rho0 = 1.0
     m = jnp.full(len(r), rho0 * dx * dx / lattice_sum(H_OVER_DX))
-    a = ops.laplacian_weights(
-        pr, "hl", m=m, rho=jnp.full(len(r), rho0), rho0=rho0, kappa=kappa, h=h
-    )
-    bnd = jnp.asarray(boundary)
-    bj = ops.gather(bnd, pr.j)
-    a = jnp.where(bnd[:, None] & bj, 0.0, a)
-    pw = jnp.where(bnd[:, None] == bj, 1.0, jnp.where(bnd[:, None], 2.0, 0.0))
     grad = jnp.asarray(np.where(boundary[:, None], 0.0, exact_gradient(r)) / rho0)
-    source = -ops.density_rate(pr, grad, m, pw) / rho0
+    a, j, source = _assemble(rj, search.allocate(rj).idx, m, jnp.asarray(boundary), grad,
+                             h=h, kappa=kappa, rho0=rho0)
     unknown = ~dirichlet & ~dummy
     system = ppe.System(
         a=a,
-        j=pr.j,
+        j=j,
         unknown=jnp.asarray(unknown),
         group=jnp.asarray(group),
         dummy=jnp.asarray(dummy),
@@ -110,7 +138,7 @@ def convergence():
     errs = []
     for n in (10, 20, 40):
         r, system, source, offset, unknown, pe = manufactured(n, kappa)
-        p, info = ppe.solve(system, source, offset, jnp.zeros(len(r)), tol=1e-12, maxiter=5000)
+        p, info = solve(system, source, offset, jnp.zeros(len(r)), tol=1e-12, maxiter=5000)
         assert bool(info.converged)
         err = np.abs(np.asarray(p) - pe)[unknown]
         errs.append((err.max(), err.mean()))
@@ -131,26 +159,26 @@ def test_manufactured_problem_converges(convergence):
 
 def test_solver_reports_iterations_and_failure():
     r, system, source, offset, unknown, pe = manufactured(10, lattice_kappa())
-    p, info = ppe.solve(system, source, offset, jnp.zeros(len(r)), tol=1e-10, maxiter=5000)
+    p, info = solve(system, source, offset, jnp.zeros(len(r)), tol=1e-10, maxiter=5000)
     assert bool(info.converged) and 0 < int(info.iterations) < 5000
     assert float(info.residual) <= 1e-10
     # warm start from the solution: (almost) no work
-    _, info2 = ppe.solve(system, source, offset, p, tol=1e-10, maxiter=5000)
+    _, info2 = solve(system, source, offset, p, tol=1e-10, maxiter=5000)
     assert int(info2.iterations) <= 2
     # starved of iterations: not converged, and said so
-    _, info3 = ppe.solve(system, source, offset, jnp.zeros(len(r)), tol=1e-10, maxiter=3)
+    _, info3 = solve(system, source, offset, jnp.zeros(len(r)), tol=1e-10, maxiter=3)
     assert not bool(info3.converged) and int(info3.iterations) == 3
     assert float(info3.residual) > 1e-10
 
 
 def test_cold_start_and_plain_cg_are_options_with_the_same_answer():
     r, system, source, offset, unknown, pe = manufactured(10, lattice_kappa())
-    p, info = ppe.solve(system, source, offset, jnp.zeros(len(r)), tol=1e-10, maxiter=5000)
+    p, info = solve(system, source, offset, jnp.zeros(len(r)), tol=1e-10, maxiter=5000)
     # from the solution, a cold start still does the whole solve
-    p_cold, cold = ppe.solve(system, source, offset, p, tol=1e-10, maxiter=5000,
+    p_cold, cold = solve(system, source, offset, p, tol=1e-10, maxiter=5000,
                              warm_start=False)
     assert int(cold.iterations) == int(info.iterations)
-    p_plain, plain = ppe.solve(system, source, offset, jnp.zeros(len(r)), tol=1e-10,
+    p_plain, plain = solve(system, source, offset, jnp.zeros(len(r)), tol=1e-10,
                                maxiter=5000, preconditioner="none")
     assert bool(plain.converged)
     scale = float(jnp.max(jnp.abs(p)))
@@ -232,8 +260,8 @@ def test_two_level_gives_the_jacobi_pressure_in_fewer_iterations(sweeps):
     for n in (20, 40):
         r, system, source, offset, unknown, pe = manufactured(n, lattice_kappa())
         coarse_in = _grid_for(r, 1.0 / n, 4.0)
-        p, info = ppe.solve(system, source, offset, jnp.zeros(len(r)), tol=1e-10, maxiter=5000)
-        p2, info2 = ppe.solve(system, source, offset, jnp.zeros(len(r)), tol=1e-10, maxiter=5000,
+        p, info = solve(system, source, offset, jnp.zeros(len(r)), tol=1e-10, maxiter=5000)
+        p2, info2 = solve(system, source, offset, jnp.zeros(len(r)), tol=1e-10, maxiter=5000,
                               preconditioner="two-level", coarse=coarse_in, sweeps=sweeps)
         assert bool(info2.converged)
         scale = float(jnp.max(jnp.abs(p)))
@@ -253,8 +281,8 @@ def test_two_level_with_too_few_coarse_slots_still_converges():
     n = 20
     r, system, source, offset, unknown, pe = manufactured(n, lattice_kappa())
     cells, grid = _grid_for(r, 1.0 / n, 4.0)
-    p, _ = ppe.solve(system, source, offset, jnp.zeros(len(r)), tol=1e-10, maxiter=5000)
-    p2, info = ppe.solve(system, source, offset, jnp.zeros(len(r)), tol=1e-10, maxiter=5000,
+    p, _ = solve(system, source, offset, jnp.zeros(len(r)), tol=1e-10, maxiter=5000)
+    p2, info = solve(system, source, offset, jnp.zeros(len(r)), tol=1e-10, maxiter=5000,
                          preconditioner="two-level", coarse=(cells, grid._replace(capacity=3)))
     assert bool(info.converged)
     np.testing.assert_allclose(np.asarray(p2), np.asarray(p), atol=1e-8 * float(jnp.max(p)))
