@@ -82,6 +82,16 @@ class System(NamedTuple):
     mirror: Array | None = None  # (N,) extra diagonal: mirror particles beyond the surface
 
 
+# lump chooses the operator's form, so it is static: a System passed into jit or vmap keeps it
+# a Python bool (a NamedTuple's fields would otherwise all be traced leaves)
+jax.tree_util.register_pytree_node(
+    System,
+    lambda s: ((s.a, s.j, s.unknown, s.group, s.dummy, s.mirror), s.lump),
+    lambda lump, c: System(a=c[0], j=c[1], unknown=c[2], group=c[3], dummy=c[4], lump=lump,
+                           mirror=c[5]),
+)
+
+
 def _expand(sys: System, x: Array) -> Array:
     """P x: unknowns as they are, each dummy its wall's value, Dirichlet rows 0."""
     xu = jnp.where(sys.unknown, x, 0.0)

@@ -70,10 +70,10 @@ def _assemble(rj, idx, m, bnd, grad, *, h, kappa, rho0):
 
 
 @functools.cache
-def _compiled_solve(lump: bool, grid, options: tuple):
+def _compiled_solve(grid, options: tuple):
     def run(system, cells, *args):
         coarse = None if grid is None else (cells, grid)
-        return ppe.solve(system._replace(lump=lump), *args, coarse=coarse, **dict(options))
+        return ppe.solve(system, *args, coarse=coarse, **dict(options))
 
     return jax.jit(run)
 
@@ -84,8 +84,8 @@ def solve(system, source, offset, x0, *, coarse=None, **options):
     cells, grid = (None, None) if coarse is None else coarse
     if grid is not None:
         grid = grid._replace(origin=tuple(float(v) for v in grid.origin))
-    return _compiled_solve(system.lump, grid, tuple(sorted(options.items())))(
-        system._replace(lump=None), cells, source, offset, x0)
+    return _compiled_solve(grid, tuple(sorted(options.items())))(system, cells, source, offset,
+                                                                  x0)
 
 
 def manufactured(n: int, kappa: float):
@@ -190,6 +190,14 @@ def test_cold_start_and_plain_cg_are_options_with_the_same_answer():
 
     with pytest.raises(ValueError, match="cg_preconditioner = 'ilu'"):
         Physics(dx=0.01, cg_preconditioner="ilu")
+
+
+def test_lump_stays_static_through_jit():
+    r, system, source, offset, *_ = manufactured(6, lattice_kappa())
+    leaves = jax.tree_util.tree_leaves(system)
+    assert all(isinstance(x, jax.Array) for x in leaves)  # lump is not among them
+    back = jax.jit(lambda s: s)(system)
+    assert back.lump is True and isinstance(back.lump, bool)
 
 
 def test_operator_is_symmetric_positive_definite():
