@@ -1,5 +1,9 @@
 """jisph: a differentiable, jit-compiled incompressible SPH solver (CISPH-HS-HL-ECS + GC/DS)."""
 
+from jisph._threads import limit_blas_threads
+
+limit_blas_threads()  # before any step runs: see jisph._threads
+
 from jisph._version import __version__  # noqa: E402
 from jisph.driver import RunResult, Simulation, SimulationError, WallCrossingError  # noqa: E402
 from jisph.model import MODEL1, MODEL2, MODEL3, MODEL4, PRESETS, Model, get_model  # noqa: E402
