@@ -31,8 +31,9 @@ from jisph.transforms import dynamic_stabilizer
 from jisph.transforms.shifting import particle_shift
 
 PACK_MIN_PARTICLES = 4000
-#: ``cg_preconditioner="auto"`` is two-level from this many particles (below, the coarse
-#: set-up costs more than the iterations it saves; docs/method.md §5.5)
+#: ``cg_preconditioner="auto"`` is two-level from this many particles. It is faster from ~1 500
+#: particles on (docs/method.md §5.5); the committed results at 4–10k particles were run with
+#: Jacobi, so the threshold stays here until they are re-measured
 TWO_LEVEL_MIN_PARTICLES = 10_000
 
 __all__ = ["FLUID_QUANTITIES", "PACK_MIN_PARTICLES", "TWO_LEVEL_MIN_PARTICLES", "Physics",
