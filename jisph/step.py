@@ -17,6 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax_md.partition import PEC
 
+from jisph import assembly as asm
 from jisph import coarse, energy, ppe, rigid
 from jisph import operators as ops
 from jisph import stages as sg
@@ -145,26 +146,26 @@ def make_step(
         )
         near = mirror = None
         if model.surface_mirror:
-            near, mirror = sg.mirror_diagonal(pr, a, surface, pn.m, lay, kappa=params.kappa_value,
+            near, mirror = asm.mirror_diagonal(pr, a, surface, pn.m, lay, kappa=params.kappa_value,
                                               rho0=rho0, lattice_hl=lattice["d2w_minus_f"])
-        dummies = sg.dummy_offsets(r_star, g, lay, body_st, rho0=rho0)
-        normals = (sg.wall_normals(pr, lay) if lump and model.wall_source == "normal"
+        dummies = asm.dummy_offsets(r_star, g, lay, body_st, rho0=rho0)
+        normals = (asm.wall_normals(pr, lay) if lump and model.wall_source == "normal"
                    else None)  # once per step: the compressive walls' second solve reuses it
 
         def solve_for(unknown, x0):
-            pw = (sg.lumped_pair_weights(pr, unknown, lay, laplacian=model.laplacian,
+            pw = (asm.lumped_pair_weights(pr, unknown, lay, laplacian=model.laplacian,
                                          kappa=params.kappa_value) if lump else None)
-            source = sg.ppe_source(pr, u_star, pn, e, d_n, dt, lay, rho0=rho0, pair_weight=pw,
+            source = asm.ppe_source(pr, u_star, pn, e, d_n, dt, lay, rho0=rho0, pair_weight=pw,
                                    ecs=model.ecs, density_relaxation=model.density_relaxation,
                                    g=g, wall_flux=model.wall_flux, normals=normals)
-            system = sg.ppe_system(pr, a, unknown, lay, lump=lump, mirror=mirror)
+            system = asm.ppe_system(pr, a, unknown, lay, lump=lump, mirror=mirror)
             offset = dummies
             wc = None
             if lay.has_walls:  # dry boundary is Dirichlet at the fluid's continued pressure (p^n)
-                wc = sg.wall_continuation(pr, pn.m, system.unknown, lay, rho0=rho0,
+                wc = asm.wall_continuation(pr, pn.m, system.unknown, lay, rho0=rho0,
                                           det_min=model.det_min, g=g, body_state=body_st,
                                           mode=model.wall_continuation)
-                offset = jnp.where(wc.dry, sg.continue_pressure(wc, pr, pn.p, r_star, lay),
+                offset = jnp.where(wc.dry, asm.continue_pressure(wc, pr, pn.p, r_star, lay),
                                    offset)
             p_new, info = ppe.solve(system, source, offset, x0, tol=tol,
                                     maxiter=physics.cg_maxiter, mean_of=lay.fluid,
@@ -173,11 +174,11 @@ def make_step(
                                     coarse=None if grid is None else (grid.cells(r_star), grid))
             return p_new, info, wc
 
-        unknown = sg.ppe_unknowns(pr, surface, lay, wall_contact=model.wall_contact)
+        unknown = asm.ppe_unknowns(pr, surface, lay, wall_contact=model.wall_contact)
         p_new, info, wc = solve_for(unknown, pn.p)
         if lay.has_walls and model.wall_contact == "compressive":
             # one pass of the active set p_wall >= 0: release the walls that pull, solve again
-            pull = sg.pulling_walls(p_new, unknown, pr, surface, lay)
+            pull = asm.pulling_walls(p_new, unknown, pr, surface, lay)
             again = jnp.any(pull)
             first = info
             p_new, info, wc = jax.lax.cond(again, lambda: solve_for(unknown & ~pull, p_new),
@@ -226,7 +227,7 @@ def make_step(
                                                g, dt, params, state.body)
 
         # 5: corrector, gradient at r*
-        p_grad = p_new if wc is None else sg.continue_pressure(wc, pr, p_new, r_star, lay)
+        p_grad = p_new if wc is None else asm.continue_pressure(wc, pr, p_new, r_star, lay)
         corr = sg.pressure_gradient(
             pr, p_new, p_grad, rho_s, pn.m, lay, model, rho0=rho0,
             m_cont=None if wc is None else wc.m_cont, near=near,

@@ -8,10 +8,11 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 LAYERS = {
-    0: ["jisph._version", "jisph.kernel", "jisph.state", "jisph.physics", "jisph.neighbours"],
+    0: ["jisph._version", "jisph._threads", "jisph.kernel", "jisph.state", "jisph.physics",
+        "jisph.neighbours"],
     1: ["jisph.model", "jisph.operators", "jisph.timecontrol", "jisph.energy"],
     2: ["jisph.ppe", "jisph.coarse", "jisph.rigid", "jisph.transforms"],
-    3: ["jisph.stages", "jisph.probes", "jisph.scenes"],
+    3: ["jisph.stages", "jisph.assembly", "jisph.probes", "jisph.scenes"],
     4: ["jisph.step"],
     5: ["jisph.rollout"],
     6: ["jisph.driver", "jisph.results", "jisph.observers", "jisph.checkpoint", "jisph.io",

@@ -4,6 +4,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from jisph import assembly as asm
 from jisph import operators as ops
 from jisph import stages as sg
 from jisph import timecontrol as tc
@@ -176,8 +177,8 @@ def test_contact_line_walls_are_not_solved(tank):
     pr = tank["pr"]
     _, surface = sg.density_and_surface(pr, p0.m, lay, beta=model.beta, rho0=1000.0,
                                         h=tank["sim"].h, surface_divr=model.surface_divr)
-    cont = np.asarray(sg.ppe_unknowns(pr, surface, lay, wall_contact="continued"))
-    solved = np.asarray(sg.ppe_unknowns(pr, surface, lay, wall_contact="solved"))
+    cont = np.asarray(asm.ppe_unknowns(pr, surface, lay, wall_contact="continued"))
+    solved = np.asarray(asm.ppe_unknowns(pr, surface, lay, wall_contact="solved"))
     wall = tank["scene"].kind == Kind.WALL
     r = np.asarray(p0.r)
     # the side walls within the support of the surface row are continued, the floor is solved
@@ -193,7 +194,7 @@ def test_lumped_weights_put_the_wall_flux_in_the_wall_row(tank):
     pr = tank["pr"]
     unknown = jnp.asarray(np.ones(len(p0.m), bool)) & lay.in_ppe
     kappa = 0.45
-    pw = np.asarray(sg.lumped_pair_weights(pr, unknown, lay, laplacian="hl", kappa=kappa))
+    pw = np.asarray(asm.lumped_pair_weights(pr, unknown, lay, laplacian="hl", kappa=kappa))
     valid = np.asarray(pr.valid)
     bnd = np.asarray(lay.boundary)
     bj = np.asarray(ops.gather(lay.boundary, pr.j))
@@ -206,7 +207,7 @@ def test_wall_normals_point_into_the_tank(tank):
     """Floor (0, 1), left wall (1, 0), right wall (−1, 0) beyond 2h of a corner or a wall's
     open end, the corners on the diagonal, a dummy its wall particle's; nothing on the fluid.
     Within 2h of a corner they turn towards the diagonal (by 17.6° one dx from it, measured)."""
-    n = np.asarray(sg.wall_normals(tank["pr"], tank["lay"]))
+    n = np.asarray(asm.wall_normals(tank["pr"], tank["lay"]))
     r, kind, wall_of = np.asarray(tank["p0"].r), tank["scene"].kind, tank["scene"].wall_of
     x1 = tank["scene"].config["tank"]["width"]
     wall = kind == Kind.WALL
@@ -233,7 +234,7 @@ def test_wall_normals_point_into_the_tank(tank):
 def test_dummy_offsets_are_hydrostatic(tank):
     p0, lay = tank["p0"], tank["lay"]
     g = jnp.array([0.0, -G])
-    off = np.asarray(sg.dummy_offsets(p0.r, g, lay, None, rho0=1000.0))
+    off = np.asarray(asm.dummy_offsets(p0.r, g, lay, None, rho0=1000.0))
     r = np.asarray(p0.r)
     w = tank["scene"].wall_of
     d = np.asarray(lay.dummy)
@@ -326,11 +327,11 @@ def test_a_floor_carries_the_weight_of_a_film_one_particle_thick(mode):
                                         surface_divr=model.surface_divr)
     fl = np.asarray(lay.fluid)
     assert np.asarray(surface)[fl].all()
-    unknown = sg.ppe_unknowns(pr, surface, lay, wall_contact=model.wall_contact)
-    system = sg.ppe_system(pr, jnp.zeros_like(pr.w), unknown, lay, lump=True)
-    wc = sg.wall_continuation(pr, p0.m, system.unknown, lay, rho0=1000.0, det_min=model.det_min,
+    unknown = asm.ppe_unknowns(pr, surface, lay, wall_contact=model.wall_contact)
+    system = asm.ppe_system(pr, jnp.zeros_like(pr.w), unknown, lay, lump=True)
+    wc = asm.wall_continuation(pr, p0.m, system.unknown, lay, rho0=1000.0, det_min=model.det_min,
                               g=jnp.array([0.0, -G]), mode=mode)
-    p = sg.continue_pressure(wc, pr, jnp.zeros_like(p0.p), p0.r, lay)
+    p = asm.continue_pressure(wc, pr, jnp.zeros_like(p0.p), p0.r, lay)
     corr = sg.pressure_gradient(pr, p, p, p0.rho, p0.m, lay, model, rho0=1000.0,
                                 m_cont=wc.m_cont)
     r = np.asarray(p0.r)
