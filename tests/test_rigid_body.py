@@ -64,9 +64,11 @@ def test_scene_registered_and_built():
     assert {p.name for p in scene.probes} >= {"heave", "heave_velocity", "force_y"}
     # the body's cells: mass ρ_b × lattice-disc area, within the Gauss-circle error of πa²/2·ρ0
     assert scene.body.mass == pytest.approx(500.0 * math.pi * A * A, rel=0.05)
-    # the scene's default tank is the one docs/method.md §9.3 asks for
+    # the scene's default tank is the one docs/method.md §9.3 asks for, wide enough that the
+    # long wave the release sends (sqrt(g D)) is back only after the third extremum (0.93 s)
     full = floating_cylinder.build(dx=A / 4)
-    assert full.config["width"] >= 1.5 - 1e-9 and full.config["depth"] >= 0.4 - 1e-9
+    assert full.config["width"] >= 3.0 - A / 4 and full.config["depth"] >= 0.4 - A / 4
+    assert full.config["width"] / math.sqrt(G * full.config["depth"]) > 1.4
 
 
 def test_bad_input_names_the_parameter():

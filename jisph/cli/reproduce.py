@@ -83,7 +83,8 @@ def add_parser(sub) -> None:
     fc.add_argument("--quick", action="store_true", help="coarse (a/4), 1.2 s")
     fc.add_argument("--dx", type=float, default=None, help="spacing [m] (default a/10; quick a/4)")
     fc.add_argument("--t-end", type=float, default=None, help="end [s] (default 2.5; quick 1.2)")
-    fc.add_argument("--width", type=float, default=1.5, help="tank width [m] (default 1.5)")
+    fc.add_argument("--width", type=float, default=3.0,
+                    help="tank width [m] (default 3.0: reflections back after ~1.5 s)")
     fc.add_argument("--depth", type=float, default=0.4, help="water depth [m] (default 0.4)")
     fc.add_argument("--models", default=",".join(PRESETS))
     fc.add_argument("--equilibrium", action="store_true",

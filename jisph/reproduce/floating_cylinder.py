@@ -1,10 +1,13 @@
 """Floating-cylinder heave decay (docs/method.md §9.3): the 4 models against linear theory.
 
-Full mode: tank 1.5 m × 0.4 m, dx = a/10 (20 particles across the diameter), t_end = 2.5 s.
+Full mode: tank 3.0 m × 0.4 m, dx = a/10 (20 particles across the diameter), t_end = 2.5 s;
+the side walls' reflections reach the body after width/sqrt(g·depth) ≈ 1.5 s (in a 1.5 m tank
+from the second extremum on, docs/method.md §9.3).
 --quick: the same tank at dx = a/4 (8 across), t_end = 1.2 s (three extrema), ~6 min on 2 CPU
-cores. The tank matters: in a 0.6 m tank the water the sinking body displaces raises the level
-by ~2aΔ/W ≈ 6 mm within ~0.3 s (long waves at sqrt(g D)), and the first trough came out at
-−6.9 mm instead of −11.2 mm (1.5 m, same dx, MODEL1).
+cores in the 1.5 m tank (about twice that in the 3 m one). The tank matters: in a 0.6 m tank
+the water the sinking body displaces raises the level by ~2aΔ/W ≈ 6 mm within ~0.3 s (long
+waves at sqrt(g D)), and the first trough came out at −6.9 mm instead of −11.2 mm (1.5 m, same
+dx, MODEL1).
 Writes <out>/floating_cylinder.csv (model, period_err_rel, extremum1..3_err_rel),
 <out>/floating_cylinder.png (y(t) against the reference) and <out>/heave_<MODEL>.npz; prints
 the runtime. A run that stops keeps its curve up to the stop and is scored on the extrema it
@@ -56,7 +59,7 @@ class _Heave(Observer):
 
 
 def reproduce(out: str | Path, *, models: Sequence[str] = tuple(PRESETS), quick: bool = False,
-              dx: float | None = None, t_end: float | None = None, width: float = 1.5,
+              dx: float | None = None, t_end: float | None = None, width: float = 3.0,
               depth: float = 0.4, equilibrium: bool = False, dtype: str = "float64",
               coupling: str = "force", overrides: dict | None = None) -> list[dict]:
     """Release the cylinder for every model and score its heave against linear theory (or,

@@ -66,7 +66,7 @@ def build(
     *,
     h_over_dx: float = DEFAULT_H_OVER_DX,
     dx: float | None = None,
-    width: float = 1.5,
+    width: float = 3.0,
     depth: float = 0.4,
     radius: float = RADIUS,
     body_density: float = 500.0,
@@ -80,10 +80,14 @@ def build(
 ) -> Scene:
     """Tank ``width`` × ``depth`` [m] with the cylinder centred, released y0 [m] above the
     equilibrium (0 for a body at rest at equilibrium); width and depth are rounded to whole
-    multiples of dx (the config records the values used). dx defaults to radius/10 (20 particles
-    across the diameter). dof: free (x, y, rotation); all False holds the body fixed (its force
-    is still recorded). added_mass [kg/m]: the coupling's stabilising filter weight (jisph.rigid),
-    default ρ0πa²/2, the half-immersed cylinder's high-frequency heave added mass.
+    multiples of dx (the config records the values used). The default 3 m keeps the side
+    walls' reflections out of the heave until ~1.4 s: the release sends a disturbance at the
+    long-wave speed sqrt(g·depth) (2 m/s at 0.4 m), back at the body after
+    width/sqrt(g·depth) (docs/method.md §9.3; in a 1.5 m tank from ~0.7 s, the second
+    extremum). dx defaults to radius/10 (20 particles across the diameter). dof: free (x, y,
+    rotation); all False holds the body fixed (its force is still recorded). added_mass
+    [kg/m]: the coupling's stabilising filter weight (jisph.rigid), default ρ0πa²/2, the
+    half-immersed cylinder's high-frequency heave added mass.
     dt_max defaults to 0.05·dx/sqrt(g·depth), as in the hydrostatic tank.
     coupling: ``"force"`` (a moving wall, default) or ``"passive"`` (the body solved as fluid,
     then rigidified; its disc is filled and the added-mass filter defaults to 0), jisph.rigid.
