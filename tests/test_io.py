@@ -19,7 +19,7 @@ import pytest
 import jisph
 from jisph import io as jio
 from jisph.cli import main
-from jisph.cli.run import load_config
+from jisph.cli.run import load_config, with_preconditioner
 from jisph.scenes import hydrostatic
 from jisph.xdmf import write_xdmf
 
@@ -259,6 +259,20 @@ def test_cli_run_config_quiet(tmp_path, capsys):
     assert main(["run", "--config", str(cfg)]) == 2
     err = capsys.readouterr().err
     assert "unknown configuration key(s) 'dxx'" in err and "allowed keys" in err
+
+
+def test_cli_run_preconditioner(capsys):
+    from jisph.scenes import hydrostatic
+
+    scene = hydrostatic.build(dx=0.02, width=0.2, depth=0.1)
+    assert with_preconditioner(scene, None) is scene
+    two = with_preconditioner(scene, "two-level")
+    assert two.physics.cg_preconditioner == "two-level" and two.r is scene.r
+    with pytest.raises(ValueError, match="cg_preconditioner"):
+        with_preconditioner(scene, "multigrid")
+    with pytest.raises(SystemExit):
+        main(["run", "hydrostatic", "--preconditioner", "multigrid"])
+    assert "--preconditioner" in capsys.readouterr().err
 
 
 # ------------------------------------------------------------------------------- outputs

@@ -7,6 +7,7 @@ import json
 import os
 from pathlib import Path
 
+from jisph.physics import PRECONDITIONERS
 from jisph.scenes import SCENES
 
 #: Options of ``jisph run`` that a JSON configuration cannot set.
@@ -40,6 +41,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="continue from a checkpoint (give the same scene options; --t-end "
                         "defaults to the checkpointed run's)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--preconditioner", default=None, choices=list(PRECONDITIONERS),
+                   help="the PPE solve's preconditioner (default auto: two-level from 10 000 "
+                        "particles, Jacobi below; docs/method.md §5.5)")
 
 
 def config_keys() -> dict[str, tuple[type, ...]]:
@@ -111,6 +115,17 @@ def apply_config(args) -> None:
         raise ValueError(f"dtype = {args.dtype!r} is not one of float32, float64")
 
 
+def with_preconditioner(scene, preconditioner: str | None):
+    """``scene`` with its PPE preconditioner set (``Physics.cg_preconditioner``); None keeps
+    the scene's own."""
+    if preconditioner is None:
+        return scene
+    import dataclasses
+
+    physics = dataclasses.replace(scene.physics, cg_preconditioner=preconditioner)
+    return dataclasses.replace(scene, physics=physics)
+
+
 def run(args) -> int:
     import jax
 
@@ -131,6 +146,7 @@ def run(args) -> int:
     scene = build_scene(
         args.scene, model, **{k: getattr(args, k) for k in ("dx", "case", "width", "depth")}
     )
+    scene = with_preconditioner(scene, args.preconditioner)
     out = Path(args.out)
     sim = Simulation(scene, model, dtype=args.dtype)
     print(scene.summary())
