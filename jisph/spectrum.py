@@ -9,7 +9,6 @@ sign and grows every step (period 2); one above +1 grows monotonically.
 
 from __future__ import annotations
 
-import dataclasses
 from typing import NamedTuple
 
 import jax
@@ -17,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jisph.driver import Simulation
+from jisph.scenes.edit import with_physics
 from jisph.state import Kind, SimState
 
 WHICH = ("SR", "LR", "LM", "SM")
@@ -95,7 +95,7 @@ def step_spectrum(
     if not 1 <= k <= n - 2:
         raise ValueError(f"k = {k} must be in [1, {n - 2}] for {n} variables")
     twin = Simulation(
-        dataclasses.replace(scene, physics=dataclasses.replace(scene.physics, cg_tol=cg_tol)),
+        with_physics(scene, cg_tol=cg_tol),
         sim.model, dtype="float64", pack_pairs=sim.pack_pairs,
     )
     state = twin.initial_state() if state is None else state

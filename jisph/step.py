@@ -147,24 +147,24 @@ def make_step(
         near = mirror = None
         if model.surface_mirror:
             near, mirror = asm.mirror_diagonal(pr, a, surface, pn.m, lay, kappa=params.kappa_value,
-                                              rho0=rho0, lattice_hl=lattice["d2w_minus_f"])
+                                               rho0=rho0, lattice_hl=lattice["d2w_minus_f"])
         dummies = asm.dummy_offsets(r_star, g, lay, body_st, rho0=rho0)
         normals = (asm.wall_normals(pr, lay) if lump and model.wall_source == "normal"
                    else None)  # once per step: the compressive walls' second solve reuses it
 
         def solve_for(unknown, x0):
             pw = (asm.lumped_pair_weights(pr, unknown, lay, laplacian=model.laplacian,
-                                         kappa=params.kappa_value) if lump else None)
+                                          kappa=params.kappa_value) if lump else None)
             source = asm.ppe_source(pr, u_star, pn, e, d_n, dt, lay, rho0=rho0, pair_weight=pw,
-                                   ecs=model.ecs, density_relaxation=model.density_relaxation,
-                                   g=g, wall_flux=model.wall_flux, normals=normals)
+                                    ecs=model.ecs, density_relaxation=model.density_relaxation,
+                                    g=g, wall_flux=model.wall_flux, normals=normals)
             system = asm.ppe_system(pr, a, unknown, lay, lump=lump, mirror=mirror)
             offset = dummies
             wc = None
             if lay.has_walls:  # dry boundary is Dirichlet at the fluid's continued pressure (p^n)
                 wc = asm.wall_continuation(pr, pn.m, system.unknown, lay, rho0=rho0,
-                                          det_min=model.det_min, g=g, body_state=body_st,
-                                          mode=model.wall_continuation)
+                                           det_min=model.det_min, g=g, body_state=body_st,
+                                           mode=model.wall_continuation)
                 offset = jnp.where(wc.dry, asm.continue_pressure(wc, pr, pn.p, r_star, lay),
                                    offset)
             p_new, info = ppe.solve(system, source, offset, x0, tol=tol,

@@ -330,7 +330,7 @@ def test_a_floor_carries_the_weight_of_a_film_one_particle_thick(mode):
     unknown = asm.ppe_unknowns(pr, surface, lay, wall_contact=model.wall_contact)
     system = asm.ppe_system(pr, jnp.zeros_like(pr.w), unknown, lay, lump=True)
     wc = asm.wall_continuation(pr, p0.m, system.unknown, lay, rho0=1000.0, det_min=model.det_min,
-                              g=jnp.array([0.0, -G]), mode=mode)
+                               g=jnp.array([0.0, -G]), mode=mode)
     p = asm.continue_pressure(wc, pr, jnp.zeros_like(p0.p), p0.r, lay)
     corr = sg.pressure_gradient(pr, p, p, p0.rho, p0.m, lay, model, rho0=1000.0,
                                 m_cont=wc.m_cont)

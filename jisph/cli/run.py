@@ -120,10 +120,9 @@ def with_preconditioner(scene, preconditioner: str | None):
     the scene's own."""
     if preconditioner is None:
         return scene
-    import dataclasses
+    from jisph.scenes.edit import with_physics
 
-    physics = dataclasses.replace(scene.physics, cg_preconditioner=preconditioner)
-    return dataclasses.replace(scene, physics=physics)
+    return with_physics(scene, cg_preconditioner=preconditioner)
 
 
 def run(args) -> int:

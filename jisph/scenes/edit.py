@@ -1,5 +1,5 @@
-"""Scene → Scene: a copy of a built scene moved rigidly, or with more probes (for losses
-over a pressure field, docs/method.md §10)."""
+"""Scene → Scene: a copy of a built scene moved rigidly, with more probes (for losses over a
+pressure field, docs/method.md §10), or with some of its physics changed."""
 
 from __future__ import annotations
 
@@ -10,7 +10,13 @@ import numpy as np
 from jisph.physics import Probe
 from jisph.scenes.builder import Scene
 
-__all__ = ["translate_scene", "with_particle_probes"]
+__all__ = ["translate_scene", "with_particle_probes", "with_physics"]
+
+
+def with_physics(scene: Scene, **fields) -> Scene:
+    """A copy of ``scene`` with these fields of its :class:`~jisph.physics.Physics` replaced
+    (validated as at construction), e.g. ``with_physics(scene, cg_preconditioner="jacobi")``."""
+    return dataclasses.replace(scene, physics=dataclasses.replace(scene.physics, **fields))
 
 
 def translate_scene(scene: Scene, offset: tuple[float, float]) -> Scene:
