@@ -38,16 +38,25 @@ def test_bench_rejects_bad_resolution(capsys):
 
 def test_reproduce_table1_writes_its_table_series_and_manifest(tmp_path):
     rc = main(["reproduce", "table1", "--dx", "0.02", "--t-end", "0.01", "--width", "0.2",
-               "--models", "MODEL1", "--cases", "CASE3", "--seed", "3", "--out", str(tmp_path)])
+               "--models", "MODEL1", "--cases", "CASE3", "--seed", "3", "--preconditioner",
+               "jacobi", "--out", str(tmp_path)])
     assert rc == 0
     rows = list(csv.DictReader(open(tmp_path / "table1.csv")))
     assert [(r["model"], r["case"]) for r in rows] == [("MODEL1", "CASE3")]
+    diagnostics = list(csv.DictReader(open(tmp_path / "table1_diagnostics.csv")))
+    assert diagnostics[0]["preconditioner"] == "jacobi"
     assert 0 < float(rows[0]["rmse_wall"]) < 0.1 * 1000 * 9.81 * 0.1
     series = np.loadtxt(tmp_path / "series" / "MODEL1_CASE3.csv", delimiter=",", skiprows=1)
     assert series.shape[1] == 4 and series[-1, 0] == pytest.approx(0.01)
     manifest = json.loads((tmp_path / "manifest.json").read_text())
     assert manifest["command"].startswith("jisph reproduce table1") and manifest["dx"] == 0.02
-    assert manifest["seed"] == 3
+    assert manifest["seed"] == 3 and manifest["preconditioner"] == ["jacobi"]
+
+
+def test_reproduce_table1_refuses_a_preconditioner_for_layouts(tmp_path):
+    with pytest.raises(SystemExit, match="--preconditioner does not apply with --layouts"):
+        main(["reproduce", "table1", "--layouts", "2", "--preconditioner", "two-level",
+              "--out", str(tmp_path)])
 
 
 def test_reproduce_table1_rejects_a_negative_seed(tmp_path, capsys):

@@ -21,6 +21,7 @@ def test_dam_break(tmp_path):
                  "--out", str(out)]) == 0
     (row,) = _rows(out / "dam_break.csv")
     assert row["model"] == "MODEL1" and row["status"] == "ok"
+    assert row["preconditioner"] == "jacobi"  # what "auto" stands for at this size
     assert float(row["reached_T"]) == pytest.approx(0.3, abs=1e-3)
     assert float(row["front_err_koshizuka_oka"]) < 0.05  # the front has barely moved at T = 0.3
     z_end = float(_rows(out / "front_MODEL1.csv")[-1]["Z"])

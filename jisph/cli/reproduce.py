@@ -27,6 +27,13 @@ def _set(p: argparse.ArgumentParser, *aliases: str) -> None:
                    help="override a field of every model (repeatable), as for run")
 
 
+def _preconditioner(p: argparse.ArgumentParser) -> None:
+    from jisph.physics import PRECONDITIONERS
+
+    p.add_argument("--preconditioner", default=None, choices=list(PRECONDITIONERS),
+                   help="the PPE solve's preconditioner (default: the scene's, auto)")
+
+
 def add_parser(sub) -> None:
     """The ``reproduce`` subcommand and its five reproductions."""
     rp = sub.add_parser("reproduce", help="reproduce a result: table1 (the paper's Table 1, "
@@ -55,6 +62,7 @@ def add_parser(sub) -> None:
                     help="with --layouts: also time K members as single runs (speed-up)")
     t1.add_argument("--quick", action="store_true",
                     help="check the reproduction: dx = 1 cm, t <= 0.2 s, 0.5 m tank")
+    _preconditioner(t1)
     t1.add_argument("--out", default="out/table1", help="output directory")
     bp = what.add_parser("bench", help="speed against accuracy: models × resolutions × dtypes")
     bp.add_argument("--resolutions", default="10,20,40",
@@ -102,6 +110,7 @@ def add_parser(sub) -> None:
     db.add_argument("--T", type=float, default=3.0, help="end, T = t sqrt(2g/a) (default 3)")
     db.add_argument("--a", type=float, default=0.146, help="column width [m] (default 0.146)")
     _set(db)
+    _preconditioner(db)
     db.add_argument("--out", default="out/dam_break", help="output directory")
 
 
@@ -122,6 +131,9 @@ def run(args: argparse.Namespace, argv: list[str] | None = None) -> int:
         if args.layouts is not None:
             from jisph.reproduce.table1_layouts import IRREGULAR, reproduce_layouts
 
+            if args.preconditioner is not None:
+                raise SystemExit("jisph reproduce table1: --preconditioner does not apply with "
+                                 "--layouts (the ensemble keeps the scene's, auto)")
             cases = IRREGULAR if args.cases is None else tuple(args.cases.split(","))
             reproduce_layouts(out, n_layouts=args.layouts, dx=args.dx, t_end=args.t_end,
                               width=args.width, models=args.models.split(","), cases=cases,
@@ -133,7 +145,8 @@ def run(args: argparse.Namespace, argv: list[str] | None = None) -> int:
         reproduce(out, dx=args.dx, t_end=args.t_end, width=args.width,
                   models=args.models.split(","), cases=args.cases.split(","),
                   dtype=args.dtype, overrides=overrides or None,
-                  layout=args.layout, seed=args.seed, command=command)
+                  layout=args.layout, seed=args.seed, command=command,
+                  preconditioner=args.preconditioner)
     elif args.what == "bench":
         from jisph.reproduce.bench import speed_accuracy
 
@@ -164,7 +177,7 @@ def run(args: argparse.Namespace, argv: list[str] | None = None) -> int:
         from jisph.reproduce.dam_break import reproduce
 
         reproduce(out, models=_names(args.models), lod=args.lod, T=args.T, a=args.a,
-                  overrides=overrides)
+                  overrides=overrides, preconditioner=args.preconditioner)
     return 0
 
 

@@ -28,9 +28,11 @@ from jisph.model import PRESETS, get_model
 from jisph.neighbours import DomainError
 from jisph.plotting.reproductions import dam_break_figure
 from jisph.scenes import dam_break as db
+from jisph.scenes.edit import with_physics
+from jisph.step import resolve_preconditioner
 
 COLUMNS = ("model", "status", "reached_T", "front_err_martin_moyce", "front_err_koshizuka_oka",
-           "Z_at_T2", "Z_at_T3", "steps", "wall_s", "n", "error")
+           "Z_at_T2", "Z_at_T3", "steps", "wall_s", "n", "preconditioner", "error")
 
 
 def front_error(t_dimless, z, source_t, source_z):
@@ -42,12 +44,16 @@ def front_error(t_dimless, z, source_t, source_z):
     return float(np.mean(np.abs(zi - source_z[ok]) / source_z[ok]))
 
 
-def run_model(name: str, lod: float, t_end: float, a: float, overrides: dict, out: Path) -> dict:
+def run_model(name: str, lod: float, t_end: float, a: float, overrides: dict, out: Path,
+              preconditioner: str | None = None) -> dict:
     model = get_model(name, **overrides)
     scene = db.build(h_over_dx=model.h_over_dx, a=a, dx=a / lod)
+    if preconditioner is not None:
+        scene = with_physics(scene, cg_preconditioner=preconditioner)
     sim = Simulation(scene, model)
     ts = db.time_scale(a)
-    row = {"model": name, "n": scene.n, "status": "ok", "error": ""}
+    row = {"model": name, "n": scene.n, "status": "ok", "error": "",
+           "preconditioner": resolve_preconditioner(scene.physics.cg_preconditioner, scene.n)}
     t0 = time.perf_counter()
     path = out / f"run_{name}.h5"
     try:
@@ -80,9 +86,11 @@ def run_model(name: str, lod: float, t_end: float, a: float, overrides: dict, ou
 
 
 def reproduce(out: str | Path, *, models: Sequence[str] = tuple(PRESETS), lod: float = 40,
-              T: float = 3.0, a: float = 0.146, overrides: dict | None = None) -> list[dict]:
+              T: float = 3.0, a: float = 0.146, overrides: dict | None = None,
+              preconditioner: str | None = None) -> list[dict]:
     """Run ``models`` (float64) at dx = a/lod to T, write the CSVs, the figure and the manifest
-    into ``out``; returns the rows of dam_break.csv."""
+    into ``out``; returns the rows of dam_break.csv. preconditioner: the PPE solve's
+    (``Physics.cg_preconditioner``; None keeps the scene's ``"auto"``)."""
     import jax
 
     jax.config.update("jax_enable_x64", True)
@@ -96,7 +104,7 @@ def reproduce(out: str | Path, *, models: Sequence[str] = tuple(PRESETS), lod: f
     t0 = time.perf_counter()
     rows = []
     for name in models:
-        r = run_model(name, lod, T, a, overrides, out)
+        r = run_model(name, lod, T, a, overrides, out, preconditioner)
         print(f"{name}: {r['status']} to T = {r['reached_T']:.2f}, front error "
               f"{100 * r['front_err_martin_moyce']:.1f} % (Martin & Moyce), "
               f"{100 * r['front_err_koshizuka_oka']:.1f} % (Koshizuka & Oka), "
@@ -112,6 +120,7 @@ def reproduce(out: str | Path, *, models: Sequence[str] = tuple(PRESETS), lod: f
         (out / f"run_{r['model']}.h5").unlink(missing_ok=True)
         (out / f"run_{r['model']}.xdmf").unlink(missing_ok=True)
     write_manifest(out, lod=lod, T_end=T, a=a, overrides=overrides,
+                   preconditioner=sorted({r["preconditioner"] for r in rows}),
                    runtime_s=round(time.perf_counter() - t0, 1), dtype="float64")
     return [{k: r.get(k, "") for k in COLUMNS} for r in rows]
 

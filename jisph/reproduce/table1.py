@@ -17,6 +17,8 @@ from jisph.model import PRESETS
 from jisph.neighbours import DomainError
 from jisph.plotting.reproductions import table1_figures
 from jisph.scenes import oscillating_gravity
+from jisph.scenes.edit import with_physics
+from jisph.step import resolve_preconditioner
 
 PAPER = {  # N/m², paper Table 1; MODEL2 "not measurable"
     ("MODEL1", "CASE1"): 18.34,
@@ -46,15 +48,19 @@ def run_case(
     progress: bool = False,
     overrides: dict | None = None,
     layout: str = "relaxed",
+    preconditioner: str | None = None,
 ) -> dict:
     """One cell: RMSE [Pa] at the wall particle and the interpolated probe, plus diagnostics.
     overrides: model fields changed from the preset (e.g. the quiet-water additions);
-    layout: the irregular cases' layout (oscillating_gravity.build)."""
+    layout: the irregular cases' layout (oscillating_gravity.build); preconditioner: the PPE
+    solve's (``Physics.cg_preconditioner``; None keeps the scene's ``"auto"``)."""
     model = PRESETS[model_name]
     if overrides:
         model = model.replace(**overrides)
     scene = oscillating_gravity.build(h_over_dx=model.h_over_dx, case=case, dx=dx, width=width,
                                       seed=seed, layout=layout)
+    if preconditioner is not None:
+        scene = with_physics(scene, cg_preconditioner=preconditioner)
     sim = Simulation(scene, model, dtype=dtype)
     row = {
         "model": model_name,
@@ -62,6 +68,7 @@ def run_case(
         "dx": dx,
         "t_end": t_end,
         "n": scene.n,
+        "preconditioner": resolve_preconditioner(scene.physics.cg_preconditioner, scene.n),
         "status": "ok",
         "t_fail": math.nan,
     }
@@ -108,11 +115,12 @@ def reproduce(
     layout: str = "relaxed",
     seed: int = 0,
     command: str | None = None,
+    preconditioner: str | None = None,
 ) -> list[dict]:
     """Run every (model, case); write table1.csv, table1.md, p(t) figures and a manifest into
     ``out``. overrides: model fields changed in every preset (recorded in table1.md);
     layout: the irregular cases' layout; seed: their jitter's seed (>= 0); command: what to
-    record as the command."""
+    record as the command; preconditioner: as for :func:`run_case`."""
     if not (isinstance(seed, int) and seed >= 0):
         raise ValueError(f"seed = {seed!r} must be an integer >= 0")
     out = Path(out)
@@ -122,7 +130,8 @@ def reproduce(
     for case in cases:
         for m in models:
             row = run_case(m, case, dx=dx, t_end=t_end, width=width, dtype=dtype,
-                           progress=progress, overrides=overrides, layout=layout, seed=seed)
+                           progress=progress, overrides=overrides, layout=layout, seed=seed,
+                           preconditioner=preconditioner)
             print(
                 f"{m} {case}: wall {row['rmse_wall']:.2f} Pa, probe {row['rmse_probe']:.2f} Pa "
                 f"({row['status']}, {row['wall_s']:.0f} s)",
@@ -140,6 +149,7 @@ def reproduce(
 
     write_manifest(out, command=command, dx=dx, t_end=t_end, width=width, dtype=dtype,
                    layout=layout, seed=seed, overrides=overrides or {},
+                   preconditioner=sorted({r["preconditioner"] for r in rows}),
                    runtime_s=round(total, 1))
     print(f"table1: {len(rows)} runs in {total:.0f} s (dx = {dx} m, t_end = {t_end} s, {dtype})")
     return rows
@@ -160,6 +170,7 @@ def _write_csv(out: Path, rows: list[dict]) -> None:
             "n",
             "steps",
             "cg_mean",
+            "preconditioner",
             "min_det_m",
             "max_speed",
             "ds_active_mean",
