@@ -4,6 +4,7 @@ from jisph._threads import limit_blas_threads
 
 limit_blas_threads()  # before any step runs: see jisph._threads
 
+import jisph._jax_md  # noqa: E402, F401  (jax-md's neighbour lists without the rest of it)
 from jisph._version import __version__  # noqa: E402
 from jisph.driver import RunResult, Simulation, SimulationError, WallCrossingError  # noqa: E402
 from jisph.model import MODEL1, MODEL2, MODEL3, MODEL4, PRESETS, Model, get_model  # noqa: E402

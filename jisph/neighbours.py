@@ -14,7 +14,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
-from jax_md import partition, space
+
+from jisph._jax_md import partition, space
 
 
 class DomainError(RuntimeError):

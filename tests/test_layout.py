@@ -8,8 +8,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 LAYERS = {
-    0: ["jisph._version", "jisph._threads", "jisph.kernel", "jisph.state", "jisph.physics",
-        "jisph.neighbours"],
+    0: ["jisph._version", "jisph._threads", "jisph._jax_md", "jisph.kernel", "jisph.state",
+        "jisph.physics", "jisph.neighbours"],
     1: ["jisph.model", "jisph.operators", "jisph.timecontrol", "jisph.energy"],
     2: ["jisph.ppe", "jisph.coarse", "jisph.rigid", "jisph.transforms"],
     3: ["jisph.stages", "jisph.assembly", "jisph.probes", "jisph.scenes"],
