@@ -79,21 +79,24 @@ def wall_normals(pr: Pairs, lay: Layout) -> Array:
 def ppe_source(pr: Pairs, u_star: Array, p: Particles, e: Array, d_n: Array, dt, lay: Layout,
                *, rho0: float, pair_weight: Array | None, ecs: bool,
                density_relaxation: float, g: Array | None = None,
-               wall_flux: str = "all", normals: Array | None = None) -> Array:
+               wall_flux: str = "all", normals: Array | None = None,
+               normal_rows: Array | None = None) -> Array:
     """S = S_HS (+ S_ECS off the dummies) (+ the density relaxation) (docs/method.md §5.1–5.2).
 
     pair_weight: the lumped wall rows' weights (:func:`lumped_pair_weights`), applied to the
     whole of u* (``wall_flux="all"``) or only to the part Δt·g the body force adds to the solved
     particles (``"body_force"``, docs/method.md §6.2), the rest entering with weight 1; of that
     rest a boundary row sees only the component along its wall normal where ``normals``
-    (:func:`wall_normals`) is given (``Model.wall_source="normal"``).
+    (:func:`wall_normals`) is given (``Model.wall_source="normal"``), on the rows of
+    ``normal_rows`` ((N,) bool; None: every boundary row).
     """
     if pair_weight is not None and wall_flux == "body_force":
         u_g = jnp.where(lay.solved[:, None], dt * g, 0.0)
         rate = ops.density_rate(pr, u_star - u_g, p.m)
         if normals is not None:
             rate_n = ops.normal_density_rate(pr, u_star - u_g, p.m, normals)
-            rate = jnp.where(lay.boundary, rate_n, rate)
+            rows = lay.boundary if normal_rows is None else normal_rows
+            rate = jnp.where(rows, rate_n, rate)
         rate = rate + ops.density_rate(pr, u_g, p.m, pair_weight)
     else:
         rate = ops.density_rate(pr, u_star, p.m, pair_weight)

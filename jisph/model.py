@@ -25,6 +25,7 @@ WALL_CONTACTS = ("continued", "solved", "compressive")
 SURFACE_DIVR_DRY = ("include", "exclude")
 WALL_FLUXES = ("body_force", "all")
 WALL_SOURCES = ("relative", "normal")
+WALL_SOURCES_BODY = ("as_walls", *WALL_SOURCES)
 WALL_CONTINUATIONS = ("one_sided", "gradient")
 BODY_REACTIONS = ("symmetric", "pairs")
 
@@ -128,6 +129,9 @@ class Model:
         velocity u_b − u_f, like any pair term; ``"normal"`` only its component along the
         wall's outward normal, so that fluid sliding along a wall is not pushed back by the
         wall particles ahead of it, which see it approach (docs/method.md §6.2).
+    wall_source_body: the same choice for the boundary rows of a force-coupled rigid body's
+        hull: ``"as_walls"`` (default) whatever ``wall_source`` is, ``"relative"`` or
+        ``"normal"`` (docs/method.md §9.3); scenes without a body are unaffected.
     wall_continuation: the pressure of dry and contact-line boundary particles, continued from
         each fluid neighbour f: ``"one_sided"`` (default) the larger of p_f + ∇p_f·(r_b − r_f),
         along the fluid's own gradient (right where the fluid falls freely along the wall), and
@@ -185,6 +189,7 @@ class Model:
     wall_contact: str = "continued"
     wall_flux: str = "body_force"
     wall_source: str = "relative"
+    wall_source_body: str = "as_walls"
     wall_continuation: str = "one_sided"
     body_reaction: str = "symmetric"
 
@@ -199,9 +204,12 @@ class Model:
         _check_choice("surface_divr_dry", self.surface_divr_dry, SURFACE_DIVR_DRY)
         _check_choice("wall_flux", self.wall_flux, WALL_FLUXES)
         _check_choice("wall_source", self.wall_source, WALL_SOURCES)
-        if self.wall_source == "normal" and self.wall_flux != "body_force":
-            raise ValueError("wall_source = 'normal' needs wall_flux = 'body_force' (got "
-                             f"{self.wall_flux!r}): it acts on the part beside the body force")
+        _check_choice("wall_source_body", self.wall_source_body, WALL_SOURCES_BODY)
+        for name in ("wall_source", "wall_source_body"):
+            if getattr(self, name) == "normal" and self.wall_flux != "body_force":
+                raise ValueError(f"{name} = 'normal' needs wall_flux = 'body_force' (got "
+                                 f"{self.wall_flux!r}): it acts on the part beside the body "
+                                 "force")
         _check_choice("wall_continuation", self.wall_continuation, WALL_CONTINUATIONS)
         _check_choice("body_reaction", self.body_reaction, BODY_REACTIONS)
         _check_range("alpha_ds", self.alpha_ds, 0.0, 1.0, lo_open=True, hi_open=True)
@@ -277,6 +285,10 @@ class Model:
             if v is not None:
                 values[n] = float(np.asarray(v))
         return dataclasses.replace(self, **values)
+
+    def hull_source(self) -> str:
+        """The ``wall_source`` a rigid body's hull rows use (``wall_source_body`` resolved)."""
+        return self.wall_source if self.wall_source_body == "as_walls" else self.wall_source_body
 
     def same_scheme(self, other: Model) -> bool:
         """Whether ``other`` differs from this model at most in its parameters' values."""

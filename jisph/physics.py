@@ -27,7 +27,7 @@ class Physics:
     None for none; dt: fixed step [s] or None for the adaptive one; dt_max: cap on the
     adaptive step [s]; cg_tol: PCG relative residual (None: 1e-8 in float64, 1e-6 in float32);
     cg_maxiter: PCG iteration cap; cg_preconditioner: ``"auto"`` (default: two-level from
-    jisph.step.TWO_LEVEL_MIN_PARTICLES = 10 000 particles, Jacobi below), ``"jacobi"``,
+    jisph.step.TWO_LEVEL_MIN_PARTICLES = 4 000 particles, Jacobi below), ``"jacobi"``,
     ``"two-level"`` (Jacobi plus a coarse correction on a background grid, docs/method.md
     §5.5) or ``"none"`` (plain CG, for comparison); cg_coarse_cell: the two-level grid's cell
     side in units of dx (≥ 2); cg_warm_start: start PCG from the previous step's pressure

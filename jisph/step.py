@@ -32,10 +32,10 @@ from jisph.transforms import dynamic_stabilizer
 from jisph.transforms.shifting import particle_shift
 
 PACK_MIN_PARTICLES = 4000
-#: ``cg_preconditioner="auto"`` is two-level from this many particles. It is faster from ~1 500
-#: particles on (docs/method.md §5.5); the committed results at 4–10k particles were run with
-#: Jacobi, so the threshold stays here until they are re-measured
-TWO_LEVEL_MIN_PARTICLES = 10_000
+#: ``cg_preconditioner="auto"`` is two-level from this many particles (docs/method.md §5.5): it
+#: takes 0.84× Jacobi's wall time per step at 4 739 particles but 0.91× at 1 504, within this
+#: CPU's noise, so smaller scenes keep Jacobi
+TWO_LEVEL_MIN_PARTICLES = 4_000
 
 __all__ = ["FLUID_QUANTITIES", "PACK_MIN_PARTICLES", "TWO_LEVEL_MIN_PARTICLES", "Physics",
            "Probe", "make_step", "resolve_preconditioner"]
@@ -149,15 +149,21 @@ def make_step(
             near, mirror = asm.mirror_diagonal(pr, a, surface, pn.m, lay, kappa=params.kappa_value,
                                                rho0=rho0, lattice_hl=lattice["d2w_minus_f"])
         dummies = asm.dummy_offsets(r_star, g, lay, body_st, rho0=rho0)
-        normals = (asm.wall_normals(pr, lay) if lump and model.wall_source == "normal"
-                   else None)  # once per step: the compressive walls' second solve reuses it
+        normals = normal_rows = None
+        walls_n = model.wall_source == "normal"
+        hull_n = lay.has_body and model.hull_source() == "normal"
+        if lump and (walls_n or hull_n):  # once per step: the second solve reuses them
+            normals = asm.wall_normals(pr, lay)
+            normal_rows = lay.boundary & (lay.body if not walls_n else
+                                          (~lay.body if not hull_n else True))
 
         def solve_for(unknown, x0):
             pw = (asm.lumped_pair_weights(pr, unknown, lay, laplacian=model.laplacian,
                                           kappa=params.kappa_value) if lump else None)
             source = asm.ppe_source(pr, u_star, pn, e, d_n, dt, lay, rho0=rho0, pair_weight=pw,
                                     ecs=model.ecs, density_relaxation=model.density_relaxation,
-                                    g=g, wall_flux=model.wall_flux, normals=normals)
+                                    g=g, wall_flux=model.wall_flux, normals=normals,
+                                    normal_rows=normal_rows)
             system = asm.ppe_system(pr, a, unknown, lay, lump=lump, mirror=mirror)
             offset = dummies
             wc = None

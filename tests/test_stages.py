@@ -341,3 +341,39 @@ def test_a_floor_carries_the_weight_of_a_film_one_particle_thick(mode):
         np.testing.assert_allclose(acc_y, G, rtol=1e-9)
     else:
         np.testing.assert_allclose(acc_y, 0.0, atol=1e-9)
+
+
+def test_the_normal_source_acts_on_the_rows_asked_for_only(tank):
+    """``normal_rows`` (a rigid body's hull, ``Model.wall_source_body``) takes the normal-only
+    source on those rows and leaves every other row's relative-velocity source as it was."""
+    p0, lay, pr = tank["p0"], tank["lay"], tank["pr"]
+    rng = np.random.default_rng(1)
+    u = jnp.where(lay.fluid[:, None], jnp.asarray(rng.normal(0.0, 0.05, p0.u.shape)), 0.0)
+    unknown = jnp.asarray(np.ones(len(p0.m), bool)) & lay.in_ppe
+    pw = asm.lumped_pair_weights(pr, unknown, lay, laplacian="hl", kappa=0.45)
+    zero = jnp.zeros_like(p0.m)
+    kw = dict(rho0=1000.0, pair_weight=pw, ecs=False, density_relaxation=0.0,
+              g=jnp.array([0.0, -G]), wall_flux="body_force")
+
+    def source(**extra):
+        return np.asarray(asm.ppe_source(pr, u, p0, zero, zero, 1e-3, lay, **kw, **extra))
+
+    normals = asm.wall_normals(pr, lay)
+    relative, normal = source(), source(normals=normals)
+    left = np.asarray(lay.boundary) & (np.asarray(p0.r)[:, 0] < 1e-9)
+    some = source(normals=normals, normal_rows=jnp.asarray(left))
+    assert np.abs(normal - relative)[left].max() > 1e-3 * np.abs(relative[left]).max()
+    np.testing.assert_array_equal(some[left], normal[left])
+    np.testing.assert_array_equal(some[~left], relative[~left])
+
+
+def test_the_hull_source_is_the_walls_unless_chosen():
+    assert get_model("MODEL4").hull_source() == "relative"
+    assert get_model("MODEL4", wall_source="normal").hull_source() == "normal"
+    assert get_model("MODEL4", wall_source_body="normal").hull_source() == "normal"
+    assert get_model("MODEL4", wall_source="normal",
+                     wall_source_body="relative").hull_source() == "relative"
+    with pytest.raises(ValueError, match="wall_source_body"):
+        get_model("MODEL4", wall_source_body="tangential")
+    with pytest.raises(ValueError, match="wall_source_body = 'normal' needs wall_flux"):
+        get_model("MODEL4", wall_source_body="normal", wall_flux="all")

@@ -42,7 +42,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "defaults to the checkpointed run's)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--preconditioner", default=None, choices=list(PRECONDITIONERS),
-                   help="the PPE solve's preconditioner (default auto: two-level from 10 000 "
+                   help="the PPE solve's preconditioner (default auto: two-level from 4 000 "
                         "particles, Jacobi below; docs/method.md §5.5)")
 
 
