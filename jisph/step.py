@@ -154,8 +154,7 @@ def make_step(
         hull_n = lay.has_body and model.hull_source() == "normal"
         if lump and (walls_n or hull_n):  # once per step: the second solve reuses them
             normals = asm.wall_normals(pr, lay)
-            normal_rows = lay.boundary & (lay.body if not walls_n else
-                                          (~lay.body if not hull_n else True))
+            normal_rows = lay.boundary & jnp.where(lay.body, hull_n, walls_n)
 
         def solve_for(unknown, x0):
             pw = (asm.lumped_pair_weights(pr, unknown, lay, laplacian=model.laplacian,

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from jisph.physics import PRECONDITIONERS
 from jisph.scenes import SCENES
+from jisph.scenes.edit import with_preconditioner
 
 #: Options of ``jisph run`` that a JSON configuration cannot set.
 _NOT_IN_CONFIG = ("help", "config", "set", "restart")
@@ -113,16 +114,6 @@ def apply_config(args) -> None:
     args.out = "out" if args.out is None else args.out
     if args.dtype not in ("float32", "float64"):
         raise ValueError(f"dtype = {args.dtype!r} is not one of float32, float64")
-
-
-def with_preconditioner(scene, preconditioner: str | None):
-    """``scene`` with its PPE preconditioner set (``Physics.cg_preconditioner``); None keeps
-    the scene's own."""
-    if preconditioner is None:
-        return scene
-    from jisph.scenes.edit import with_physics
-
-    return with_physics(scene, cg_preconditioner=preconditioner)
 
 
 def run(args) -> int:

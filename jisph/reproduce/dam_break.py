@@ -28,7 +28,7 @@ from jisph.model import PRESETS, get_model
 from jisph.neighbours import DomainError
 from jisph.plotting.reproductions import dam_break_figure
 from jisph.scenes import dam_break as db
-from jisph.scenes.edit import with_physics
+from jisph.scenes.edit import with_preconditioner
 from jisph.step import resolve_preconditioner
 
 COLUMNS = ("model", "status", "reached_T", "front_err_martin_moyce", "front_err_koshizuka_oka",
@@ -48,8 +48,7 @@ def run_model(name: str, lod: float, t_end: float, a: float, overrides: dict, ou
               preconditioner: str | None = None) -> dict:
     model = get_model(name, **overrides)
     scene = db.build(h_over_dx=model.h_over_dx, a=a, dx=a / lod)
-    if preconditioner is not None:
-        scene = with_physics(scene, cg_preconditioner=preconditioner)
+    scene = with_preconditioner(scene, preconditioner)
     sim = Simulation(scene, model)
     ts = db.time_scale(a)
     row = {"model": name, "n": scene.n, "status": "ok", "error": "",

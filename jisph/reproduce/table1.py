@@ -17,7 +17,7 @@ from jisph.model import PRESETS
 from jisph.neighbours import DomainError
 from jisph.plotting.reproductions import table1_figures
 from jisph.scenes import oscillating_gravity
-from jisph.scenes.edit import with_physics
+from jisph.scenes.edit import with_preconditioner
 from jisph.step import resolve_preconditioner
 
 PAPER = {  # N/m², paper Table 1; MODEL2 "not measurable"
@@ -59,8 +59,7 @@ def run_case(
         model = model.replace(**overrides)
     scene = oscillating_gravity.build(h_over_dx=model.h_over_dx, case=case, dx=dx, width=width,
                                       seed=seed, layout=layout)
-    if preconditioner is not None:
-        scene = with_physics(scene, cg_preconditioner=preconditioner)
+    scene = with_preconditioner(scene, preconditioner)
     sim = Simulation(scene, model, dtype=dtype)
     row = {
         "model": model_name,

@@ -10,13 +10,21 @@ import numpy as np
 from jisph.physics import Probe
 from jisph.scenes.builder import Scene
 
-__all__ = ["translate_scene", "with_particle_probes", "with_physics"]
+__all__ = ["translate_scene", "with_particle_probes", "with_physics", "with_preconditioner"]
 
 
 def with_physics(scene: Scene, **fields) -> Scene:
     """A copy of ``scene`` with these fields of its :class:`~jisph.physics.Physics` replaced
     (validated as at construction), e.g. ``with_physics(scene, cg_preconditioner="jacobi")``."""
     return dataclasses.replace(scene, physics=dataclasses.replace(scene.physics, **fields))
+
+
+def with_preconditioner(scene: Scene, preconditioner: str | None) -> Scene:
+    """``scene`` with its PPE preconditioner set (``Physics.cg_preconditioner``); None keeps
+    the scene's own."""
+    if preconditioner is None:
+        return scene
+    return with_physics(scene, cg_preconditioner=preconditioner)
 
 
 def translate_scene(scene: Scene, offset: tuple[float, float]) -> Scene:
