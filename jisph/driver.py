@@ -67,7 +67,9 @@ def _resolve_dtype(dtype: str):
 class Simulation:
     """A scene and a model, compiled for one dtype.
 
-    skin: neighbour-list skin [m] (default 0.5h); capacity_multiplier: spare neighbour slots.
+    skin: neighbour-list skin [m] (default 0.5h); capacity_multiplier: spare neighbour slots;
+    rebuild_blocks: row blocks of the neighbour rebuild inside jit (1: jax-md's own; see
+    :class:`~jisph.neighbours.NeighbourSearch`).
     """
 
     def __init__(
@@ -79,6 +81,7 @@ class Simulation:
         skin: float | None = None,
         capacity_multiplier: float = 1.3,
         pack_pairs: bool | None = None,
+        rebuild_blocks: int = 8,
     ):
         """pack_pairs: pack the pairs inside the support each step (see step.make_step;
         None: only from PACK_MIN_PARTICLES particles on, where it was measured to pay)."""
@@ -101,6 +104,7 @@ class Simulation:
             lower=scene.lower,
             upper=scene.upper,
             capacity_multiplier=capacity_multiplier,
+            rebuild_blocks=rebuild_blocks,
         )
         rho0 = scene.physics.rho0
         n = scene.n

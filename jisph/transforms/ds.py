@@ -104,10 +104,16 @@ def dynamic_stabilizer(
         shift = jnp.where(near, split * soft, 0.0)
     else:
         shift = jnp.where(active, split * delta, 0.0)
-    disp = -jnp.sum(shift[..., None] * e, axis=1)  # Δt² a_i
-
-    n_pairs = jnp.sum(real & movable[:, None] & (dist < cutoff))
-    frac = jnp.sum(active) / jnp.maximum(n_pairs, 1)
+    counted = real & movable[:, None] & (dist < cutoff)
+    # one reduction for the push and both counts, so that no (N, K) pair array is stored
+    # (stored, they made DS the largest stage of a step, docs/performance.md, *Memory*)
+    rows = jnp.sum(jnp.stack([shift * e[..., 0], shift * e[..., 1],
+                              active.astype(r.dtype), counted.astype(r.dtype)], axis=-1),
+                   axis=1)
+    disp = -rows[:, :2]  # Δt² a_i
+    n_active = jnp.sum(rows[:, 2].astype(jnp.int32))
+    n_pairs = jnp.sum(rows[:, 3].astype(jnp.int32))
+    frac = n_active / jnp.maximum(n_pairs, 1)
     if m is None:
         reaction = jnp.zeros_like(r)
     else:
