@@ -47,8 +47,8 @@ from jisph.state import Kind, Particles, SimState, StepInfo
 from jisph.step import resolve_preconditioner
 from jisph.timecontrol import dt_floor, finished
 
-__all__ = ["DTYPES", "CGWarning", "RunResult", "Simulation", "SimulationError",
-           "WallCrossingError", "wall_crossing"]
+__all__ = ["BLOCKED_REBUILD_MIN_PARTICLES", "DTYPES", "CGWarning", "RunResult", "Simulation",
+           "SimulationError", "WallCrossingError", "wall_crossing"]
 
 DTYPES = ("float32", "float64")
 
@@ -64,12 +64,19 @@ def _resolve_dtype(dtype: str):
     return jnp.float64 if dtype == "float64" else jnp.float32
 
 
+#: ``Simulation(rebuild_blocks=None)`` rebuilds the neighbour list by row blocks from this
+#: many particles on (docs/performance.md, *Memory*)
+BLOCKED_REBUILD_MIN_PARTICLES = 4_000
+
+
 class Simulation:
     """A scene and a model, compiled for one dtype.
 
     skin: neighbour-list skin [m] (default 0.5h); capacity_multiplier: spare neighbour slots;
     rebuild_blocks: row blocks of the neighbour rebuild inside jit (1: jax-md's own; see
-    :class:`~jisph.neighbours.NeighbourSearch`).
+    :class:`~jisph.neighbours.NeighbourSearch`; None: 8 from BLOCKED_REBUILD_MIN_PARTICLES
+    particles on, 1 below, where the memory does not matter and a blocked rebuild costs
+    about 1 s more to compile).
     """
 
     def __init__(
@@ -81,7 +88,7 @@ class Simulation:
         skin: float | None = None,
         capacity_multiplier: float = 1.3,
         pack_pairs: bool | None = None,
-        rebuild_blocks: int = 8,
+        rebuild_blocks: int | None = None,
     ):
         """pack_pairs: pack the pairs inside the support each step (see step.make_step;
         None: only from PACK_MIN_PARTICLES particles on, where it was measured to pay)."""
@@ -104,7 +111,8 @@ class Simulation:
             lower=scene.lower,
             upper=scene.upper,
             capacity_multiplier=capacity_multiplier,
-            rebuild_blocks=rebuild_blocks,
+            rebuild_blocks=(rebuild_blocks if rebuild_blocks is not None else
+                            8 if scene.n >= BLOCKED_REBUILD_MIN_PARTICLES else 1),
         )
         rho0 = scene.physics.rho0
         n = scene.n

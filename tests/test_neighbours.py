@@ -56,3 +56,17 @@ def test_no_rebuild_below_half_the_skin(layouts):
 def test_rebuild_blocks_validated(bad):
     with pytest.raises(ValueError, match="rebuild_blocks"):
         _search(bad)
+
+
+def test_simulation_blocks_the_rebuild_of_large_scenes_only():
+    import jisph
+    from jisph.driver import BLOCKED_REBUILD_MIN_PARTICLES
+    from jisph.scenes import hydrostatic
+
+    m = jisph.MODEL1
+    small = hydrostatic.build(h_over_dx=m.h_over_dx, dx=0.01, width=0.3, depth=0.1)
+    large = hydrostatic.build(h_over_dx=m.h_over_dx, dx=0.005, width=1.0, depth=0.1)
+    assert small.n < BLOCKED_REBUILD_MIN_PARTICLES <= large.n
+    assert jisph.Simulation(small, m).search.rebuild_blocks == 1
+    assert jisph.Simulation(large, m).search.rebuild_blocks == 8
+    assert jisph.Simulation(small, m, rebuild_blocks=4).search.rebuild_blocks == 4
