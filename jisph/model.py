@@ -92,6 +92,10 @@ class Model:
         1.5, and a packed layout can put it over: that particle is then solved as interior at
         ten times its hydrostatic pressure and slides down the wall (docs/method.md §6.1).
         Left out, the contact line sits at ∇·r ≈ 1.0.
+    surface_rho_deep: a solved particle with ρ* < surface_rho_deep·ρ0 is on the surface
+        whatever its ∇·r (in (0, beta); None, the default: the two-criterion test alone).
+        ∇·r ≈ 2ρ/ρ0 in a uniformly dilated support, so the ∇·r test keeps a strongly dilated
+        particle, or one at the edge of a void, inside the fluid (docs/method.md §6.1).
     h_over_dx: smoothing length over spacing, in [1, 2]; default 1.4 (docs/method.md §3: at
         1.3 a square lattice under pressure is unstable to a shear of alternate rows with the
         CISPH gradient, at 1.5 the GC models lose accuracy).
@@ -173,6 +177,7 @@ class Model:
     surface_divr: float | None = 1.5
     surface_divr_body: float | None = 1.7
     surface_divr_dry: str = "exclude"
+    surface_rho_deep: float | None = None
     h_over_dx: float = 1.4
     det_min: float = 0.3
     gc_safeguard: str = "identity"
@@ -220,6 +225,9 @@ class Model:
         _check_range("h_over_dx", self.h_over_dx, 1.0, 2.0)
         if self.surface_divr is not None:
             _check_range("surface_divr", self.surface_divr, 0.0, 2.0, lo_open=True)
+        if self.surface_rho_deep is not None:
+            _check_range("surface_rho_deep", self.surface_rho_deep, 0.0, self.beta,
+                         lo_open=True, hi_open=True)
         if self.surface_divr_body is not None:
             _check_range("surface_divr_body", self.surface_divr_body, 0.0, 2.0, lo_open=True)
         _check_range("det_min", self.det_min, 0.0, 2.0, hi_open=True)

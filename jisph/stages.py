@@ -127,10 +127,12 @@ def predictor(pr_n: Pairs, p: Particles, rho_n: Array, g: Array, dt, *, nu: floa
 
 def density_and_surface(pr: Pairs, m: Array, lay: Layout, *, beta, rho0: float, h: float,
                         surface_divr: float | None, surface_divr_body: float | None = None,
-                        surface_divr_dry: str = "exclude"):
+                        surface_divr_dry: str = "exclude",
+                        surface_rho_deep: float | None = None):
     """(ρ*, surface): the summation density at r* and the free-surface flag, ρ* < βρ0 and ∇·r
     below surface_divr (surface_divr_body beside a body) for solved particles, ∇·r without
-    the dry boundary particles where surface_divr_dry is ``"exclude"`` (docs/method.md §6.1)."""
+    the dry boundary particles where surface_divr_dry is ``"exclude"``, or ρ* below
+    surface_rho_deep·ρ0 whatever ∇·r (docs/method.md §6.1)."""
     rho_s = ops.summation_density(pr, m, h)
     surface = ppe.free_surface(rho_s, lay.kind, beta, rho0)
     if surface_divr is not None:
@@ -148,7 +150,10 @@ def density_and_surface(pr: Pairs, m: Array, lay: Layout, *, beta, rho0: float, 
         if lay.has_body and surface_divr_body is not None:  # a hull fills more of the support
             limit = jnp.where(jnp.any(ops.gather(lay.body, pr.j) & pr.valid, axis=1),
                               surface_divr_body, surface_divr)
-        surface = surface & ((divr < limit) | ~lay.solved)
+        inside = (divr >= limit) & lay.solved
+        if surface_rho_deep is not None:
+            inside = inside & (rho_s >= surface_rho_deep * rho0)
+        surface = surface & ~inside
     if lay.has_body:  # the body's inner layers are dummies, never surface particles
         surface = surface & lay.in_ppe
     return rho_s, surface

@@ -225,7 +225,8 @@ def make_step(
         rho_s, surface = sg.density_and_surface(pr, pn.m, lay, beta=params.beta, rho0=rho0,
                                                 h=h, surface_divr=model.surface_divr,
                                                 surface_divr_body=model.surface_divr_body,
-                                                surface_divr_dry=model.surface_divr_dry)
+                                                surface_divr_dry=model.surface_divr_dry,
+                                                surface_rho_deep=model.surface_rho_deep)
 
         # 4: PPE for p^{n+1}
         p_new, info, wc, near = solve_pressure(pr, pn, u_star, r_star, rho_s, surface, e, d_n,

@@ -63,6 +63,36 @@ def test_surface_is_the_top_row_of_the_resting_lattice(tank):
     assert np.array_equal(surface & fl, top)
 
 
+def test_surface_rho_deep_flags_a_dilated_bulk_whatever_its_divr(tank):
+    """Every mass 6 % light: ρ* = 0.94 ρ0 fails the density test everywhere, but ∇·r = 1.85
+    keeps the bulk inside the fluid, unless ρ* < surface_rho_deep·ρ0 (docs/method.md §6.1)."""
+    p0, lay, model = tank["p0"], tank["lay"], tank["model"]
+    r, fl = np.asarray(p0.r), np.asarray(lay.fluid)
+    # away from the walls too: light, they fail their density test and leave ∇·r as dry walls
+    bulk = fl & (r[:, 1] < r[fl, 1].max() - 3.5 * 0.01) & (r[:, 1] > r[fl, 1].min() + 3.5 * 0.01)
+    bulk &= (r[:, 0] > r[fl, 0].min() + 3.5 * 0.01) & (r[:, 0] < r[fl, 0].max() - 3.5 * 0.01)
+    assert bulk.sum() > 10
+    m = p0.m * 0.94
+
+    def flags(deep):
+        rho, flag = sg.density_and_surface(tank["pr"], m, lay, beta=model.beta, rho0=1000.0,
+                                           h=tank["sim"].h, surface_divr=model.surface_divr,
+                                           surface_rho_deep=deep)
+        return np.asarray(rho), np.asarray(flag)
+
+    rho, flag = flags(None)
+    np.testing.assert_allclose(rho[bulk], 940.0, rtol=2e-3)
+    divr = np.asarray(ops.position_divergence(tank["pr"], m, 1000.0))
+    assert divr[bulk] == pytest.approx(1.85, abs=0.01)  # 0.94 × 1.968 on the lattice
+    assert not flag[bulk].any()
+    assert flags(0.95)[1][bulk].all()
+    assert not flags(0.93)[1][bulk].any()
+    top = fl & (r[:, 1] > r[fl, 1].max() - 1e-9)  # the surface row is flagged either way
+    assert flag[top].all() and flags(0.93)[1][top].all()
+    with pytest.raises(ValueError, match="surface_rho_deep"):
+        model.replace(surface_rho_deep=0.97)
+
+
 def test_divr_on_the_rows_and_at_the_contact_lines(tank):
     """The ∇·r values the surface threshold sits between (docs/method.md §6.1, h = 1.4 dx):
     2 in the bulk, 1.84 one row under a flat surface, 1.24 on it, 1.48 at a wall's contact
