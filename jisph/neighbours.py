@@ -98,7 +98,8 @@ class NeighbourSearch:
     def _update_shifted(self, shifted: Array, nbrs: partition.NeighborList):
         if self.rebuild_blocks == 1 or nbrs.cell_list_fn is None:
             return nbrs.update(shifted)
-        threshold_sq = (self.skin / 2.0) ** 2  # jax-md's own test, so both rebuild alike
+        # jax-md's own test in its own arithmetic (a float32 threshold), so both rebuild alike
+        threshold_sq = (jax.lax.stop_gradient(self.skin) / jnp.float32(2)) ** 2
         moved = jnp.any(jnp.sum((shifted - nbrs.reference_position) ** 2, axis=-1)
                         > threshold_sq)
         return jax.lax.cond(moved, lambda nb: self._rebuild(shifted, nb), lambda nb: nb, nbrs)
