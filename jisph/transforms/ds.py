@@ -89,6 +89,7 @@ def dynamic_stabilizer(
     perp2 = jnp.sum(r_perp * r_perp, axis=-1)
     root = _safe_sqrt(jnp.maximum(dij * dij - perp2, 0.0))
     delta = root - r_par
+    counted = real & movable[:, None] & (dist < cutoff)  # the pairs inside the support
     active = real & movable[:, None] & (dist < dij) & (delta > 0)
 
     rho_i = rho_ref[:, None]
@@ -99,12 +100,10 @@ def dynamic_stabilizer(
         # an exponentially small amount outside; the sigmoid stands for the hard test
         # r_ij < d_ij (δ alone can be > 0 for a far pair that crossed ê after the corrector)
         wij = width * scale
-        near = real & movable[:, None] & (dist < cutoff)
         soft = wij * jax.nn.softplus(delta / wij) * jax.nn.sigmoid((dij - dist) / wij)
-        shift = jnp.where(near, split * soft, 0.0)
+        shift = jnp.where(counted, split * soft, 0.0)
     else:
         shift = jnp.where(active, split * delta, 0.0)
-    counted = real & movable[:, None] & (dist < cutoff)
     # one reduction for the push and both counts, so that no (N, K) pair array is stored
     # (stored, they made DS the largest stage of a step, docs/performance.md, *Memory*)
     rows = jnp.sum(jnp.stack([shift * e[..., 0], shift * e[..., 1],
