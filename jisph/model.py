@@ -23,6 +23,7 @@ WALL_ROWS = ("lumped", "plain")
 GC_DENSITIES = ("rho0", "summation", "oger")
 WALL_CONTACTS = ("continued", "solved", "compressive")
 SURFACE_DIVR_DRY = ("include", "exclude")
+SURFACE_RHO_DEEP_GATES = ("always", "tension")
 WALL_FLUXES = ("body_force", "all")
 WALL_SOURCES = ("relative", "normal")
 WALL_SOURCES_BODY = ("as_walls", *WALL_SOURCES)
@@ -96,6 +97,10 @@ class Model:
         whatever its ∇·r (in (0, beta); None, the default: the two-criterion test alone).
         ∇·r ≈ 2ρ/ρ0 in a uniformly dilated support, so the ∇·r test keeps a strongly dilated
         particle, or one at the edge of a void, inside the fluid (docs/method.md §6.1).
+    surface_rho_deep_gate: where surface_rho_deep applies: ``"always"`` (default) or
+        ``"tension"``, only to a particle whose pressure p^n is negative. A fluid that thins
+        under tension is tearing; the row under a calm surface thins too, but under positive
+        pressure (docs/method.md §6.1).
     h_over_dx: smoothing length over spacing, in [1, 2]; default 1.4 (docs/method.md §3: at
         1.3 a square lattice under pressure is unstable to a shear of alternate rows with the
         CISPH gradient, at 1.5 the GC models lose accuracy).
@@ -178,6 +183,7 @@ class Model:
     surface_divr_body: float | None = 1.7
     surface_divr_dry: str = "exclude"
     surface_rho_deep: float | None = None
+    surface_rho_deep_gate: str = "always"
     h_over_dx: float = 1.4
     det_min: float = 0.3
     gc_safeguard: str = "identity"
@@ -207,6 +213,8 @@ class Model:
         _check_choice("gc_density", self.gc_density, GC_DENSITIES)
         _check_choice("wall_contact", self.wall_contact, WALL_CONTACTS)
         _check_choice("surface_divr_dry", self.surface_divr_dry, SURFACE_DIVR_DRY)
+        _check_choice("surface_rho_deep_gate", self.surface_rho_deep_gate,
+                      SURFACE_RHO_DEEP_GATES)
         _check_choice("wall_flux", self.wall_flux, WALL_FLUXES)
         _check_choice("wall_source", self.wall_source, WALL_SOURCES)
         _check_choice("wall_source_body", self.wall_source_body, WALL_SOURCES_BODY)

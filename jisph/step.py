@@ -226,7 +226,9 @@ def make_step(
                                                 h=h, surface_divr=model.surface_divr,
                                                 surface_divr_body=model.surface_divr_body,
                                                 surface_divr_dry=model.surface_divr_dry,
-                                                surface_rho_deep=model.surface_rho_deep)
+                                                surface_rho_deep=model.surface_rho_deep,
+                                                p_prev=(pn.p if model.surface_rho_deep_gate
+                                                        == "tension" else None))
 
         # 4: PPE for p^{n+1}
         p_new, info, wc, near = solve_pressure(pr, pn, u_star, r_star, rho_s, surface, e, d_n,

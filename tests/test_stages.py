@@ -93,6 +93,27 @@ def test_surface_rho_deep_flags_a_dilated_bulk_whatever_its_divr(tank):
         model.replace(surface_rho_deep=0.97)
 
 
+def test_surface_rho_deep_gate_tension_releases_only_particles_under_tension(tank):
+    """With the "tension" gate the ρ* rule flags a dilated bulk particle only where p^n < 0:
+    the left half of the light bulk at −10 Pa is flagged, the right half at +10 Pa is not."""
+    p0, lay, model = tank["p0"], tank["lay"], tank["model"]
+    r, fl = np.asarray(p0.r), np.asarray(lay.fluid)
+    bulk = fl & (r[:, 1] < r[fl, 1].max() - 3.5 * 0.01) & (r[:, 1] > r[fl, 1].min() + 3.5 * 0.01)
+    bulk &= (r[:, 0] > r[fl, 0].min() + 3.5 * 0.01) & (r[:, 0] < r[fl, 0].max() - 3.5 * 0.01)
+    left = r[:, 0] < np.median(r[bulk, 0])
+    p_prev = jnp.where(jnp.asarray(left), -10.0, 10.0)
+    _, flag = sg.density_and_surface(tank["pr"], p0.m * 0.94, lay, beta=model.beta, rho0=1000.0,
+                                     h=tank["sim"].h, surface_divr=model.surface_divr,
+                                     surface_rho_deep=0.95, p_prev=p_prev)
+    flag = np.asarray(flag)
+    assert (bulk & left).sum() > 5 and (bulk & ~left).sum() > 5
+    assert flag[bulk & left].all()
+    assert not flag[bulk & ~left].any()
+    assert model.replace(surface_rho_deep=0.93, surface_rho_deep_gate="tension")
+    with pytest.raises(ValueError, match="surface_rho_deep_gate"):
+        model.replace(surface_rho_deep_gate="pressure")
+
+
 def test_divr_on_the_rows_and_at_the_contact_lines(tank):
     """The ∇·r values the surface threshold sits between (docs/method.md §6.1, h = 1.4 dx):
     2 in the bulk, 1.84 one row under a flat surface, 1.24 on it, 1.48 at a wall's contact
