@@ -23,7 +23,7 @@ WALL_ROWS = ("lumped", "plain")
 GC_DENSITIES = ("rho0", "summation", "oger")
 WALL_CONTACTS = ("continued", "solved", "compressive")
 SURFACE_DIVR_DRY = ("include", "exclude")
-SURFACE_RHO_DEEP_GATES = ("always", "tension")
+SURFACE_RHO_DEEP_GATES = ("always", "tension", "interior")
 WALL_FLUXES = ("body_force", "all")
 WALL_SOURCES = ("relative", "normal")
 WALL_SOURCES_BODY = ("as_walls", *WALL_SOURCES)
@@ -98,9 +98,9 @@ class Model:
         ∇·r ≈ 2ρ/ρ0 in a uniformly dilated support, so the ∇·r test keeps a strongly dilated
         particle, or one at the edge of a void, inside the fluid (docs/method.md §6.1).
     surface_rho_deep_gate: where surface_rho_deep applies: ``"always"`` (default) or
-        ``"tension"``, only to a particle whose pressure p^n is negative. A fluid that thins
-        under tension is tearing; the row under a calm surface thins too, but under positive
-        pressure (docs/method.md §6.1).
+        ``"tension"``, only to a particle whose pressure p^n is negative, or ``"interior"``, only
+        to one with no neighbour on the surface by the other tests. A fluid that thins inside
+        is tearing; the row under a swelling surface thins first (docs/method.md §6.1).
     h_over_dx: smoothing length over spacing, in [1, 2]; default 1.4 (docs/method.md §3: at
         1.3 a square lattice under pressure is unstable to a shear of alternate rows with the
         CISPH gradient, at 1.5 the GC models lose accuracy).

@@ -129,12 +129,13 @@ def density_and_surface(pr: Pairs, m: Array, lay: Layout, *, beta, rho0: float, 
                         surface_divr: float | None, surface_divr_body: float | None = None,
                         surface_divr_dry: str = "exclude",
                         surface_rho_deep: float | None = None,
-                        p_prev: Array | None = None):
+                        surface_rho_deep_gate: str = "always", p_prev: Array | None = None):
     """(ρ*, surface): the summation density at r* and the free-surface flag, ρ* < βρ0 and ∇·r
     below surface_divr (surface_divr_body beside a body) for solved particles, ∇·r without
     the dry boundary particles where surface_divr_dry is ``"exclude"``, or ρ* below
-    surface_rho_deep·ρ0 whatever ∇·r, only where p_prev < 0 if p_prev is given
-    (docs/method.md §6.1)."""
+    surface_rho_deep·ρ0 whatever ∇·r: everywhere (gate ``"always"``), where p_prev < 0
+    (``"tension"``), or where no neighbour is on the surface by the other tests
+    (``"interior"``) (docs/method.md §6.1)."""
     rho_s = ops.summation_density(pr, m, h)
     surface = ppe.free_surface(rho_s, lay.kind, beta, rho0)
     if surface_divr is not None:
@@ -154,9 +155,14 @@ def density_and_surface(pr: Pairs, m: Array, lay: Layout, *, beta, rho0: float, 
                               surface_divr_body, surface_divr)
         inside = (divr >= limit) & lay.solved
         if surface_rho_deep is not None:
-            thin = rho_s < surface_rho_deep * rho0
-            if p_prev is not None:
+            thin = inside & (rho_s < surface_rho_deep * rho0)
+            if surface_rho_deep_gate == "tension":
                 thin = thin & (p_prev < 0.0)
+            elif surface_rho_deep_gate == "interior":
+                # a surface that swells thins the row under it first (0.99 ρ0 at rest on the
+                # lattice): that row is no tear
+                edge = jnp.any(ops.gather(surface & ~inside, pr.j) & pr.valid, axis=1)
+                thin = thin & ~edge
             inside = inside & ~thin
         surface = surface & ~inside
     if lay.has_body:  # the body's inner layers are dummies, never surface particles

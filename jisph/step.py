@@ -227,8 +227,8 @@ def make_step(
                                                 surface_divr_body=model.surface_divr_body,
                                                 surface_divr_dry=model.surface_divr_dry,
                                                 surface_rho_deep=model.surface_rho_deep,
-                                                p_prev=(pn.p if model.surface_rho_deep_gate
-                                                        == "tension" else None))
+                                                surface_rho_deep_gate=model.surface_rho_deep_gate,
+                                                p_prev=pn.p)
 
         # 4: PPE for p^{n+1}
         p_new, info, wc, near = solve_pressure(pr, pn, u_star, r_star, rho_s, surface, e, d_n,

@@ -104,7 +104,8 @@ def test_surface_rho_deep_gate_tension_releases_only_particles_under_tension(tan
     p_prev = jnp.where(jnp.asarray(left), -10.0, 10.0)
     _, flag = sg.density_and_surface(tank["pr"], p0.m * 0.94, lay, beta=model.beta, rho0=1000.0,
                                      h=tank["sim"].h, surface_divr=model.surface_divr,
-                                     surface_rho_deep=0.95, p_prev=p_prev)
+                                     surface_rho_deep=0.95, surface_rho_deep_gate="tension",
+                                     p_prev=p_prev)
     flag = np.asarray(flag)
     assert (bulk & left).sum() > 5 and (bulk & ~left).sum() > 5
     assert flag[bulk & left].all()
@@ -112,6 +113,33 @@ def test_surface_rho_deep_gate_tension_releases_only_particles_under_tension(tan
     assert model.replace(surface_rho_deep=0.93, surface_rho_deep_gate="tension")
     with pytest.raises(ValueError, match="surface_rho_deep_gate"):
         model.replace(surface_rho_deep_gate="pressure")
+
+
+def test_surface_rho_deep_gate_interior_keeps_the_row_under_the_surface(tank):
+    """With the "interior" gate the ρ* rule spares a particle with a surface neighbour: in a
+    bulk 6 % light, the row under the top row (ρ* ≈ 0.93 ρ0, ∇·r ≈ 1.73) stays inside the fluid,
+    the bulk more than 2h under the surface and off the walls goes to the surface."""
+    p0, lay, model = tank["p0"], tank["lay"], tank["model"]
+    r, fl = np.asarray(p0.r), np.asarray(lay.fluid)
+    dx, top_y = 0.01, r[fl, 1].max()
+    off_walls = (r[:, 0] > r[fl, 0].min() + 3.5 * dx) & (r[:, 0] < r[fl, 0].max() - 3.5 * dx)
+    deep = fl & off_walls & (r[:, 1] < top_y - 3.5 * dx) & (r[:, 1] > r[fl, 1].min() + 3.5 * dx)
+    under = fl & off_walls & (np.abs(r[:, 1] - (top_y - dx)) < 1e-9)
+    assert deep.sum() > 10 and under.sum() > 5
+
+    def flags(gate):
+        rho, flag = sg.density_and_surface(tank["pr"], p0.m * 0.94, lay, beta=model.beta,
+                                           rho0=1000.0, h=tank["sim"].h,
+                                           surface_divr=model.surface_divr,
+                                           surface_rho_deep=0.95, surface_rho_deep_gate=gate)
+        return np.asarray(rho), np.asarray(flag)
+
+    rho, always = flags("always")
+    assert rho[under].max() < 0.95 * 1000.0
+    assert always[under].all() and always[deep].all()
+    _, interior = flags("interior")
+    assert not interior[under].any()
+    assert interior[deep].all()
 
 
 def test_divr_on_the_rows_and_at_the_contact_lines(tank):
