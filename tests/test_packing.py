@@ -90,3 +90,28 @@ def test_ds_does_not_act_on_the_relaxed_start(layouts):
     assert float(info.ds_active_fraction) == 0.0
     # the exact solution is u = 0; one step from rest moves the fluid by the pressure error
     assert float(info.max_speed) < 0.02
+
+
+def test_calm_surface_puts_one_support_under_the_surface_back_on_the_lattice(layouts):
+    """layout="calm-surface": the relaxed layout with its top ceil(2h/dx) rows on the lattice
+    (a flat surface at rest, docs/method.md §9.1); the rows below are the relaxed layout's."""
+    relaxed, _ = layouts
+    calm = og.build(case="CASE4", layout="calm-surface", **TANK)
+    lattice = og.build(case="CASE3", **TANK)
+    dx = relaxed.physics.dx
+    fluid = calm.kind == Kind.FLUID
+    top = lattice.r[fluid, 1].max()
+    rows = int(np.ceil(2 * calm.h_over_dx))
+    assert rows == 3 and calm.config["fluid"][0]["calm_rows"] == rows
+    on_top = fluid & (lattice.r[:, 1] > top - (rows - 0.5) * dx)
+    assert on_top.sum() == rows * np.sum(fluid & (np.abs(lattice.r[:, 1] - top) < 1e-9))
+    np.testing.assert_allclose(calm.r[on_top], lattice.r[on_top], atol=1e-6 * dx)
+    assert np.abs(relaxed.r[on_top, 1] - lattice.r[on_top, 1]).max() > 0.05 * dx
+    # the bulk below one more support is the relaxed layout's, to the separation pass
+    deep = fluid & (lattice.r[:, 1] < top - 2 * rows * dx)
+    np.testing.assert_allclose(calm.r[deep], relaxed.r[deep], atol=1e-12)
+    r = calm.r[fluid]
+    d = np.linalg.norm(r[:, None] - r[None], axis=-1) + np.eye(len(r))
+    assert d.min() >= 0.9 * dx * (1 - 1e-6)
+    with pytest.raises(ValueError, match="calm_rows"):
+        jisph.SceneBuilder(dx=dx).add_fluid((0, 0), (0.1, 0.1), calm_rows=-1)

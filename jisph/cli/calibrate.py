@@ -30,7 +30,7 @@ def add_parser(sub) -> None:
     c.add_argument("--depth", type=float, default=None, help="water depth [m]")
     c.add_argument("--jitter", type=float, default=None, help="irregular-layout jitter ε")
     c.add_argument("--seed", type=int, default=None, help="layout seed")
-    c.add_argument("--layout", default=None, choices=["relaxed", "jittered"],
+    c.add_argument("--layout", default=None, choices=["relaxed", "calm-surface", "jittered"],
                    help="irregular layout: packed after the jitter (relaxed) or not")
     c.add_argument("--dt", type=float, default=None, help="fixed time step [s]")
     c.add_argument("--probe", default=None, help="probe name (default: the scene's first)")

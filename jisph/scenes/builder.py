@@ -51,6 +51,7 @@ class _Block:
     u: np.ndarray
     lattice: np.ndarray | None = None  # fluid: the positions before jitter
     relax: bool = False
+    held: np.ndarray | None = None  # fluid: particles the packing leaves on the lattice
 
 
 @dataclass(frozen=True)
@@ -136,6 +137,7 @@ class SceneBuilder:
         velocity: Callable[[np.ndarray], np.ndarray] | None = None,
         keep: Callable[[np.ndarray], np.ndarray] | None = None,
         relax: bool = False,
+        calm_rows: int = 0,
     ) -> SceneBuilder:
         """Fluid particles on the lattice from ``lower`` to ``upper`` [m] (particle centres,
         both included). jitter ε in [0, 0.5): each particle is displaced by a uniform offset
@@ -143,21 +145,32 @@ class SceneBuilder:
         keep: r (n, 2) → (n,) bool, the points to keep (e.g. outside a body).
         relax: pack the jittered particles at build time so that their density is uniform
         again (:mod:`jisph.scenes.packing`; the settings and the result go into the config).
+        calm_rows: the top rows of the block (a free surface at rest) left on the lattice,
+        unjittered, and put back there after the packing, ≥ 0 (docs/method.md §9.1).
         """
         if not 0.0 <= jitter < 0.5:
             raise ValueError(f"jitter = {jitter} is outside the allowed range [0, 0.5)")
+        if int(calm_rows) != calm_rows or calm_rows < 0:
+            raise ValueError(f"calm_rows = {calm_rows} must be a whole number >= 0")
         r0 = lattice(lower, upper, self.dx)
         r = r0
+        held = None
+        if calm_rows:
+            held = r0[:, 1] > r0[:, 1].max() - (calm_rows - 0.5) * self.dx
         if jitter > 0:
             rng = np.random.default_rng(seed)
             r = r0 + rng.uniform(-jitter, jitter, size=r0.shape) * self.dx
+            if held is not None and not relax:  # relaxed: put back after the packing
+                r = np.where(held[:, None], r0, r)
         if keep is not None:
             kept = np.asarray(keep(r), bool)
             r, r0 = r[kept], r0[kept]
+            held = None if held is None else held[kept]
         u = np.zeros_like(r) if velocity is None else np.asarray(velocity(r), float)
         if u.shape != r.shape:
             raise ValueError(f"velocity(r) must return shape {r.shape}, got {u.shape}")
-        self._blocks.append(_Block(r=r, kind=Kind.FLUID, u=u, lattice=r0, relax=relax))
+        self._blocks.append(_Block(r=r, kind=Kind.FLUID, u=u, lattice=r0, relax=relax,
+                                   held=held))
         self.config.setdefault("fluid", []).append(
             {
                 "lower": list(map(float, lower)),
@@ -165,6 +178,7 @@ class SceneBuilder:
                 "jitter": jitter,
                 "seed": seed,
                 "relax": relax,
+                "calm_rows": int(calm_rows),
             }
         )
         return self
@@ -317,7 +331,10 @@ class SceneBuilder:
 
             r_lat = np.concatenate([b.r if b.lattice is None else b.lattice for b in self._blocks])
             free = np.concatenate([np.full(len(b.r), b.relax) for b in self._blocks])
-            r, report = relax_layout(r, r_lat, free, dx=dx, h_over_dx=self.h_over_dx)
+            calm = np.concatenate([np.zeros(len(b.r), bool) if b.held is None else b.held
+                                   for b in self._blocks])
+            r, report = relax_layout(r, r_lat, free, dx=dx, h_over_dx=self.h_over_dx,
+                                     calm=calm if calm.any() else None)
             self.config["relaxation"] = report
         if self._tanks:
             check_fluid_in_tanks(r[fluid], r[~fluid], self._tanks, dx)

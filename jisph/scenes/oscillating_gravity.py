@@ -19,7 +19,7 @@ from jisph.state import Kind
 T_PERIOD = 0.04  # s
 DELTA = 0.1
 PSI = 0.024
-LAYOUTS = ("relaxed", "jittered")
+LAYOUTS = ("relaxed", "calm-surface", "jittered")
 CASES = {
     "CASE1": ("amplifying", False),
     "CASE2": ("amplifying", True),
@@ -65,8 +65,10 @@ def build(
     """The oscillating-gravity tank for ``case`` (CASE1–4); jitter ε applies to irregular cases.
 
     layout: how the irregular cases are made: ``"relaxed"`` (default: the lattice jittered by
-    ±ε dx, then packed to uniform density, jisph.scenes.packing) or ``"jittered"`` (the
-    jitter alone, with its ~0.3 ε density errors).
+    ±ε dx, then packed to uniform density, jisph.scenes.packing), ``"calm-surface"`` (relaxed,
+    with the top ceil(2h/dx) rows, one kernel support under the flat surface at rest, left on
+    the lattice; docs/method.md §9.1) or ``"jittered"`` (the jitter alone, with its ~0.3 ε
+    density errors).
 
     dt: fixed step [s], default T/160 = 0.25 ms (see hydrostatic.build on the step size).
     Probes: ``wall`` (the bottom-centre wall
@@ -93,7 +95,9 @@ def build(
         (width - dx, depth + 1e-9 * dx),
         jitter=jitter if irregular else 0.0,
         seed=seed,
-        relax=irregular and layout == "relaxed" and jitter > 0,
+        relax=irregular and layout != "jittered" and jitter > 0,
+        calm_rows=(math.ceil(2.0 * h_over_dx - 1e-9) if irregular and layout == "calm-surface"
+                   else 0),
     )
 
     def gravity(t):

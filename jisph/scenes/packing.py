@@ -66,6 +66,7 @@ def relax_layout(
     beta: float = 0.97,
     divr_surface: float = 1.5,
     min_separation: float | None = MIN_SEPARATION,
+    calm: np.ndarray | None = None,
 ) -> tuple[np.ndarray, dict]:
     """Pack the particles ``free`` of ``r`` (m, (N, 2)) towards uniform concentration.
 
@@ -74,7 +75,9 @@ def relax_layout(
     are held too). iterations ≥ 1, coefficient A in (0, 1]. Returns the packed positions and
     a report (settings, spread of C before and after, how far the layout still is from the
     lattice as an rms distance in dx). min_separation: the smallest pair distance [dx] the
-    layout is then pushed to, in (0, 1) (None: no separation pass).
+    layout is then pushed to, in (0, 1) (None: no separation pass). calm: (N,) bool, particles
+    put back on the lattice after the packing and held by the separation pass (the rows under
+    a flat surface at rest, docs/method.md §9.1); the rest keep the packing's disorder.
     """
 
     iterations = ITERATIONS if iterations is None else iterations
@@ -118,6 +121,10 @@ def relax_layout(
     if bool(overflow | nb.did_buffer_overflow):
         raise RuntimeError("packing: the neighbour list overflowed; lower the coefficient")
     best_spread, best_it = float(best_spread), int(best_it)
+    if calm is not None:
+        calm = jnp.asarray(np.asarray(calm, bool))
+        best = jnp.where(calm[:, None], rl.astype(best.dtype), best)
+        move = move & ~calm
     d_before = _closest_pair(best, nb.idx) / dx
     if min_separation is not None:
         best = _separate(best, nb, move, search=search, d_min=min_separation * dx)
