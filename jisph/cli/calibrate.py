@@ -8,6 +8,8 @@ from pathlib import Path
 
 import jax
 
+from jisph.scenes import oscillating_gravity
+
 
 def add_parser(sub) -> None:
     """Register the ``calibrate`` subcommand on an argparse subparsers object."""
@@ -30,8 +32,8 @@ def add_parser(sub) -> None:
     c.add_argument("--depth", type=float, default=None, help="water depth [m]")
     c.add_argument("--jitter", type=float, default=None, help="irregular-layout jitter ε")
     c.add_argument("--seed", type=int, default=None, help="layout seed")
-    c.add_argument("--layout", default=None, choices=["relaxed", "calm-surface", "jittered"],
-                   help="irregular layout: packed after the jitter (relaxed) or not")
+    c.add_argument("--layout", default=None, choices=list(oscillating_gravity.LAYOUTS),
+                   help="irregular layout (see docs/method.md §9.1)")
     c.add_argument("--dt", type=float, default=None, help="fixed time step [s]")
     c.add_argument("--probe", default=None, help="probe name (default: the scene's first)")
     c.add_argument("--steps", type=int, default=50, help="horizon in steps (default 50)")

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from jisph.model import PRESETS, parse_overrides
+from jisph.scenes import oscillating_gravity
 
 SCENE_HELP = {
     "square-patch": "the rotating square patch against its reference p_c(t), docs/method.md §9.2",
@@ -49,7 +50,7 @@ def add_parser(sub) -> None:
     t1.add_argument("--dtype", default="float64", choices=["float32", "float64"])
     t1.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                     help="override a field of every model (repeatable), as for run")
-    t1.add_argument("--layout", default="relaxed", choices=["relaxed", "calm-surface", "jittered"],
+    t1.add_argument("--layout", default="relaxed", choices=list(oscillating_gravity.LAYOUTS),
                     help="irregular layout of CASE2/CASE4 (default relaxed, see docs/method.md)")
     t1.add_argument("--width", type=float, default=1.0, help="tank width [m] (default 1.0)")
     t1.add_argument("--seed", type=int, default=0,
