@@ -147,7 +147,11 @@ class Simulation:
         )
 
     def make_step(self, t_end: float | None = None):
-        """The pure step of this simulation (jisph.rollout.build_step), recording every probe."""
+        """The pure step of this simulation (jisph.rollout.build_step), recording every probe.
+
+        Not compiled: wrap it in ``jax.jit`` (or use :meth:`chunk_fn`) before calling it in a
+        loop. Called as it is, every operation compiles on its own, which takes minutes and
+        gigabytes over a few hundred steps."""
         return build_step(self, t_end=t_end)
 
     def chunk_fn(self, n_steps: int):
