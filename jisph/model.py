@@ -236,6 +236,9 @@ class Model:
         if self.surface_rho_deep is not None:
             _check_range("surface_rho_deep", self.surface_rho_deep, 0.0, self.beta,
                          lo_open=True, hi_open=True)
+        elif self.surface_rho_deep_gate != "always":
+            raise ValueError(f"surface_rho_deep_gate = {self.surface_rho_deep_gate!r} gates the "
+                             "surface_rho_deep rule: set surface_rho_deep too (in (0, beta))")
         if self.surface_divr_body is not None:
             _check_range("surface_divr_body", self.surface_divr_body, 0.0, 2.0, lo_open=True)
         _check_range("det_min", self.det_min, 0.0, 2.0, hi_open=True)

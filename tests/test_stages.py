@@ -113,6 +113,8 @@ def test_surface_rho_deep_gate_tension_releases_only_particles_under_tension(tan
     assert model.replace(surface_rho_deep=0.93, surface_rho_deep_gate="tension")
     with pytest.raises(ValueError, match="surface_rho_deep_gate"):
         model.replace(surface_rho_deep_gate="pressure")
+    with pytest.raises(ValueError, match="set surface_rho_deep too"):
+        model.replace(surface_rho_deep_gate="tension")
 
 
 def test_surface_rho_deep_gate_interior_keeps_the_row_under_the_surface(tank):
