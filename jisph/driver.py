@@ -147,12 +147,13 @@ class Simulation:
         )
 
     def make_step(self, t_end: float | None = None):
-        """The pure step of this simulation (jisph.rollout.build_step), recording every probe.
+        """The pure step of this simulation (jisph.rollout.build_step), recording every probe,
+        jitted: ``step(state, nbrs, model, end=t_end) -> (state, nbrs, info, probes)``.
 
-        Not compiled: wrap it in ``jax.jit`` (or use :meth:`chunk_fn`) before calling it in a
-        loop. Called as it is, every operation compiles on its own, which takes minutes and
-        gigabytes over a few hundred steps."""
-        return build_step(self, t_end=t_end)
+        Jitted because an uncompiled step called in a loop compiles every operation on its own
+        (minutes and gigabytes over a few hundred steps); inside ``jit``, ``grad``, ``vmap`` or
+        ``lax.scan`` it traces like the pure function it wraps."""
+        return jax.jit(build_step(self, t_end=t_end))
 
     def chunk_fn(self, n_steps: int):
         """Jitted ``(state, nbrs, model, t_end) -> (state, nbrs, infos, probes)`` over n_steps,

@@ -20,7 +20,7 @@ LAPLACIANS = ("hl", "hl_kernel", "shao_lo")
 DS_DIRECTIONS = ("pre_corrector", "velocity")
 GC_SAFEGUARDS = ("identity", "blend")
 WALL_ROWS = ("lumped", "plain")
-GC_DENSITIES = ("rho0", "summation", "oger")
+GC_DENSITIES = ("rho0", "summation", "tension", "oger")
 WALL_CONTACTS = ("continued", "solved", "compressive")
 SURFACE_DIVR_DRY = ("include", "exclude")
 SURFACE_RHO_DEEP_GATES = ("always", "tension", "interior")
@@ -59,8 +59,9 @@ class Model:
     docs/method.md §7).
     gc_density: the density in the GC gradient: ``"rho0"`` (default: the constant-density
         difference form, exact for linear p on any layout), ``"summation"`` (eq. 1 read with
-        the summation density) or ``"oger"`` (Oger's (1/ρ_i) Σ V_j (p_j − p_i) L_i∇W), see
-        :mod:`jisph.transforms.gc`.
+        the summation density), ``"tension"`` (the summation density at particles under
+        tension, p < 0, ρ0 elsewhere) or ``"oger"`` (Oger's (1/ρ_i) Σ V_j (p_j − p_i) L_i∇W),
+        see :mod:`jisph.transforms.gc`.
     ds: apply the Dynamic Stabilizer after the corrector (docs/method.md §8).
     alpha_ds: DS radius d_ij = alpha_ds (d_i + d_j)/2, in (0, 1).
     ds_direction: reference direction ê_ij, ``"pre_corrector"`` (default) or ``"velocity"``.
@@ -153,6 +154,9 @@ class Model:
         L_i∇W, which carry the buoyancy; ``"pairs"`` the exact reaction of GC's
         V_j (p_j − p_i)/ρ0 L_i∇W, which conserves fluid + body momentum but gives a body in still
         water almost no buoyancy. The CISPH gradient's pair terms are both at once.
+    projection_passes: how many times the step projects u* (docs/method.md §5.8), in [1, 4];
+        1 (default) is the paper's single PPE solve. Each further pass solves the same PPE for a
+        pressure increment whose source is the HS divergence left in the corrected velocity.
     courant: C_u in Δt = C_u dx / max|u| (docs/method.md §4), in (0, 1].
     clamp_negative: clamp negative pressure to 0 after the solve (off by default).
     shifting: Fickian particle-shifting coefficient A (Lind et al. 2012) applied after the
@@ -203,6 +207,7 @@ class Model:
     wall_source_body: str = "as_walls"
     wall_continuation: str = "one_sided"
     body_reaction: str = "symmetric"
+    projection_passes: int = 1
 
     def __post_init__(self):
         _check_choice("gradient", self.gradient, GRADIENTS)
@@ -247,6 +252,10 @@ class Model:
         _check_range("shifting", self.shifting, 0.0, 100.0)
         _check_range("nu_num", self.nu_num, 0.0, 0.1)
         _check_range("density_relaxation", self.density_relaxation, 0.0, 1.0)
+        if (isinstance(self.projection_passes, bool) or not isinstance(self.projection_passes, int)
+                or not 1 <= self.projection_passes <= 4):
+            raise ValueError(f"projection_passes = {self.projection_passes!r} must be a whole "
+                             "number in [1, 4]")
         if self.surface_mirror and self.laplacian != "hl":
             raise ValueError(
                 f"surface_mirror = True needs laplacian = 'hl' (got {self.laplacian!r})"
@@ -394,6 +403,11 @@ def parse_overrides(items: list[str] | tuple[str, ...]) -> dict:
             out[key] = raw.lower() in ("true", "1")
         elif isinstance(default, str):
             out[key] = raw
+        elif isinstance(default, int):
+            try:
+                out[key] = int(raw)
+            except ValueError:
+                raise ValueError(f"--set {item!r}: {key} takes a whole number") from None
         else:
             try:
                 out[key] = float(raw)

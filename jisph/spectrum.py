@@ -100,7 +100,7 @@ def step_spectrum(
     )
     state = twin.initial_state() if state is None else state
     nbrs = twin.search.allocate(state.particles.r)
-    step = jax.jit(twin.make_step())
+    step = twin.make_step()
     params = twin.as_traced(sim.model)
     base, _, info, _ = step(state, nbrs, params)
     dt = float(info.dt)

@@ -19,7 +19,11 @@ from jisph import ppe, rigid
 from jisph.model import Model
 from jisph.operators import Pairs
 from jisph.state import Kind, Particles
-from jisph.transforms.gc import gc_pair_coefficients, gc_summation_coefficients
+from jisph.transforms.gc import (
+    gc_pair_coefficients,
+    gc_summation_coefficients,
+    tension_density,
+)
 
 
 class Layout(NamedTuple):
@@ -200,6 +204,8 @@ def pressure_gradient(pr: Pairs, p: Array, p_grad: Array, rho_s: Array, m: Array
     const_rho = model.surface_mirror or (gc and model.gc_density == "rho0")
     if const_rho:
         rho_g = jnp.full_like(rho_s, rho0)
+    elif gc and model.gc_density == "tension":
+        rho_g = tension_density(p_grad, rho_g, rho0)
     vol = m / rho_g
     mmat = m_cont if (const_rho and m_cont is not None) else ops.correction_matrix(pr, vol)
     lmat, det = ops.renormalisation(mmat, model.det_min, model.gc_safeguard if gc else "identity",
@@ -208,7 +214,7 @@ def pressure_gradient(pr: Pairs, p: Array, p_grad: Array, rho_s: Array, m: Array
         c_full = (m / rho0) * lattice_m
         l_full = jnp.eye(2, dtype=lmat.dtype)[None] / c_full[:, None, None]
         lmat = jnp.where(near[:, None, None], l_full, lmat)
-    if gc and model.gc_density != "summation":
+    if gc and model.gc_density not in ("summation", "tension"):
         coef = gc_pair_coefficients(pr, p_grad, volume=vol, rho_i=rho_g)
     elif gc:
         coef = gc_summation_coefficients(pr, p_grad, rho_g, m)

@@ -138,9 +138,9 @@ def make_step(
         return ops.make_pairs(r, idx, h), nbrs
 
     def solve_pressure(pr, pn, u_star, r_star, rho_s, surface, e, d_n, g, dt, params: Model,
-                       body_st):
+                       body_st, grad_of):
         """PPE assembly and solve at r*; returns (p^{n+1}, solve info, continuation, mirror
-        rows)."""
+        rows). grad_of(p, wc, near): the corrector's ⟨∇p/ρ⟩ (for the further passes)."""
         a = ops.laplacian_weights(
             pr, model.laplacian, m=pn.m, rho=rho_s, rho0=rho0, kappa=params.kappa_value, h=h
         )
@@ -156,14 +156,21 @@ def make_step(
             normals = asm.wall_normals(pr, lay)
             normal_rows = lay.boundary & jnp.where(lay.body, hull_n, walls_n)
 
-        def solve_for(unknown, x0):
+        def system_for(unknown):
             pw = (asm.lumped_pair_weights(pr, unknown, lay, laplacian=model.laplacian,
                                           kappa=params.kappa_value) if lump else None)
-            source = asm.ppe_source(pr, u_star, pn, e, d_n, dt, lay, rho0=rho0, pair_weight=pw,
-                                    ecs=model.ecs, density_relaxation=model.density_relaxation,
-                                    g=g, wall_flux=model.wall_flux, normals=normals,
-                                    normal_rows=normal_rows)
-            system = asm.ppe_system(pr, a, unknown, lay, lump=lump, mirror=mirror)
+            return pw, asm.ppe_system(pr, a, unknown, lay, lump=lump, mirror=mirror)
+
+        def source_for(u, pw, *, first: bool):
+            return asm.ppe_source(pr, u, pn, e, d_n, dt, lay, rho0=rho0, pair_weight=pw,
+                                  ecs=model.ecs and first,
+                                  density_relaxation=model.density_relaxation if first else 0.0,
+                                  g=g, wall_flux=model.wall_flux, normals=normals,
+                                  normal_rows=normal_rows)
+
+        def solve_for(unknown, x0):
+            pw, system = system_for(unknown)
+            source = source_for(u_star, pw, first=True)
             offset = dummies
             wc = None
             if lay.has_walls:  # dry boundary is Dirichlet at the fluid's continued pressure (p^n)
@@ -190,6 +197,22 @@ def make_step(
                                            lambda: (p_new, info, wc))
             info = info._replace(
                 iterations=info.iterations + jnp.where(again, first.iterations, 0))
+            unknown = unknown & ~jnp.where(again, pull, False)
+        if model.projection_passes > 1:
+            # §5.8: the same operator, for the divergence the corrected velocity still carries
+            pw, system = system_for(unknown)
+            zero = jnp.zeros_like(p_new)
+            for _ in range(model.projection_passes - 1):
+                u_now = jnp.where(lay.solved[:, None], u_star - dt * grad_of(p_new, wc, near),
+                                  u_star)
+                dp, more = ppe.solve(system, source_for(u_now, pw, first=False), zero, zero,
+                                     tol=tol, maxiter=physics.cg_maxiter, mean_of=lay.fluid,
+                                     preconditioner=preconditioner, warm_start=False,
+                                     coarse=None if grid is None else (grid.cells(r_star), grid))
+                p_new = p_new + dp
+                info = info._replace(iterations=info.iterations + more.iterations,
+                                     converged=info.converged & more.converged,
+                                     residual=jnp.maximum(info.residual, more.residual))
         if model.clamp_negative:
             p_new = jnp.maximum(p_new, 0.0)
         return p_new, info, wc, near
@@ -230,17 +253,22 @@ def make_step(
                                                 surface_rho_deep_gate=model.surface_rho_deep_gate,
                                                 p_prev=pn.p)
 
+        def gradient(p, wc, near):
+            """(the pressure with the dry boundary continued, the corrector's Correction)."""
+            p_grad = p if wc is None else asm.continue_pressure(wc, pr, p, r_star, lay)
+            return p_grad, sg.pressure_gradient(
+                pr, p, p_grad, rho_s, pn.m, lay, model, rho0=rho0,
+                m_cont=None if wc is None else wc.m_cont, near=near,
+                lattice_m=None if lattice is None else lattice["moment"],
+            )
+
         # 4: PPE for p^{n+1}
-        p_new, info, wc, near = solve_pressure(pr, pn, u_star, r_star, rho_s, surface, e, d_n,
-                                               g, dt, params, state.body)
+        p_new, info, wc, near = solve_pressure(
+            pr, pn, u_star, r_star, rho_s, surface, e, d_n, g, dt, params, state.body,
+            grad_of=lambda p, wc_, near_: gradient(p, wc_, near_)[1].grad_p)
 
         # 5: corrector, gradient at r*
-        p_grad = p_new if wc is None else asm.continue_pressure(wc, pr, p_new, r_star, lay)
-        corr = sg.pressure_gradient(
-            pr, p_new, p_grad, rho_s, pn.m, lay, model, rho0=rho0,
-            m_cont=None if wc is None else wc.m_cont, near=near,
-            lattice_m=None if lattice is None else lattice["moment"],
-        )
+        p_grad, corr = gradient(p_new, wc, near)
         u_new, r_new = sg.corrector(pn, u_star, corr.grad_p, dt, lay.solved)
         body_new = state.body
         if lay.has_body:

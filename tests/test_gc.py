@@ -96,3 +96,44 @@ def test_blend_safeguard_is_continuous_at_det_min_with_any_width():
         mid = det_min * (1 + blend / 2)
         half = 0.5 * np.diag([1 / mid, 1.0]) + 0.5 * np.eye(2)
         assert np.allclose(lmat(mid, "blend", blend), half)
+
+
+def _stage_gradient(pr, p, m, rho, gc_density):
+    """⟨∇p/ρ⟩ as the step's corrector stage evaluates it (all particles fluid)."""
+    from jisph import stages
+    from jisph.model import MODEL4
+
+    lay = stages.make_layout(np.zeros(len(p), np.int32), None, None)
+    model = MODEL4.replace(gc_density=gc_density)
+    corr = stages.pressure_gradient(pr, p, p, rho, m, lay, model, rho0=RHO0)
+    return np.asarray(corr.grad_p)
+
+
+def test_tension_form_is_rho0_under_compression_and_summation_under_tension():
+    """gc_density="tension" (method §7): ρ̂ = ρ where p < 0, ρ0 elsewhere. A field with p ≥ 0
+    gets the exact ρ0 gradient (hydrostatic balance to round-off at ε = 0.2), a field with
+    p < 0 the summation form, whose −2p∇ρ/ρ² then pushes towards thinner places."""
+    r, pr, m, inner, h = cloud(n=30, h_over_dx=1.4, jitter=0.2, seed=3)
+    rho = ops.summation_density(pr, m, h)
+    p_pos = RHO0 * G * (0.5 - r[:, 1])  # 2.1–4.9 kPa: compression everywhere
+    assert float(jnp.min(p_pos)) > 0
+    tension = _stage_gradient(pr, p_pos, m, rho, "tension")
+    np.testing.assert_allclose(tension, _stage_gradient(pr, p_pos, m, rho, "rho0"), rtol=0,
+                               atol=1e-12 * G)
+    accel = -tension + np.array([0.0, -G])
+    assert np.max(np.abs(accel[inner])) < 1e-10 * G
+    p_neg = -p_pos
+    np.testing.assert_allclose(_stage_gradient(pr, p_neg, m, rho, "tension"),
+                               _stage_gradient(pr, p_neg, m, rho, "summation"), rtol=1e-12,
+                               atol=1e-12 * G)
+    # a uniform tension: the ρ0 form gives no force at all, the tension form pushes each
+    # particle down the density gradient (a = 2p∇ρ/ρ², p < 0)
+    uniform = jnp.full(len(r), -2000.0)
+    a_t = -_stage_gradient(pr, uniform, m, rho, "tension")
+    assert np.max(np.abs(_stage_gradient(pr, uniform, m, rho, "rho0"))) < 1e-9
+    grad_rho = np.asarray(ops.difference_gradient(pr, rho, m / rho,
+                                                  jnp.broadcast_to(jnp.eye(2), (len(r), 2, 2))))
+    along = np.sum(a_t[inner] * grad_rho[inner], axis=1)
+    strong = np.linalg.norm(grad_rho[inner], axis=1) > np.median(
+        np.linalg.norm(grad_rho[inner], axis=1))
+    assert np.mean(along[strong] < 0) > 0.9  # away from denser places

@@ -36,7 +36,7 @@ def _one_step(mode: str, v: float, *, source: str = "relative", axis: int = 1):
     u = np.asarray(st.particles.u).copy()
     u[fluid, axis] = v
     st = st._replace(particles=st.particles._replace(u=jnp.asarray(u)))
-    out = jax.jit(sim.make_step())(st, sim.nbrs, sim.model)[0]
+    out = sim.make_step()(st, sim.nbrs, sim.model)[0]
     r = np.asarray(st.particles.r)
     u_out = np.asarray(out.particles.u)
     if axis == 0:  # sliding: the film's front, the last particles before x = 0.09

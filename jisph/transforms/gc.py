@@ -15,6 +15,12 @@ it pulls particles towards denser places, a compressive instability; under negat
 dense, which hides a weakness of the density-only surface test there. Oger's own form
 (``"oger"``, (1/ρ_i) Σ V_j (p_j − p_i) L_i∇W with V_j = m_j/ρ_j) is exact for linear p only
 where ρ_i = ρ0, and off by ρ0/ρ_i − 1 elsewhere. Both are kept for comparison.
+
+``"tension"`` keeps the ∇ρ term only where its sign stabilises: each particle k enters eq. 1
+with ρ̂_k = ρ_k where p_k < 0 and ρ0 elsewhere (also inside L_i). Under tension the term pushes
+particles towards thinner places, against the clumping of the tensile instability; under
+compression it would pull them together, so there the form is the exact ρ0 one (a field with
+p ≥ 0 everywhere gets exactly the ``"rho0"`` gradient).
 """
 
 from __future__ import annotations
@@ -23,9 +29,6 @@ import jax.numpy as jnp
 from jax import Array
 
 from jisph.operators import Pairs, corrected_grad_w, gather, renormalisation
-
-#: the densities eq. 1 can be evaluated with (Model.gc_density)
-GC_DENSITIES = ("rho0", "summation", "oger")
 
 
 def gc_renormalisation(
@@ -55,8 +58,9 @@ def gc_gradient(
 
 
 def gc_summation_coefficients(pr: Pairs, p: Array, rho: Array, m: Array) -> Array:
-    """c_ij = m_j (p_j/ρ_j² − p_i/ρ_i²): eq. 1 read with the summation density
-    (``gc_density="summation"``; not exact for linear p where ρ varies, see module doc)."""
+    """c_ij = m_j (p_j/ρ_j² − p_i/ρ_i²): eq. 1 read with the density ``rho`` (the summation
+    density for ``gc_density="summation"``, ρ̂ for ``"tension"``; not exact for linear p where
+    it varies, see module doc)."""
     q = p / rho**2
     return gather(m, pr.j) * (gather(q, pr.j) - q[:, None])
 
@@ -65,3 +69,8 @@ def gc_gradient_summation(pr: Pairs, p: Array, rho: Array, m: Array, lmat: Array
     """Σ_j m_j (p_j/ρ_j² − p_i/ρ_i²) L_i∇_iW_ij [m/s²], see :func:`gc_summation_coefficients`."""
     coef = gc_summation_coefficients(pr, p, rho, m)
     return jnp.sum(coef[..., None] * corrected_grad_w(pr, lmat), axis=1)
+
+
+def tension_density(p: Array, rho: Array, rho0: float) -> Array:
+    """ρ̂ = ρ where p < 0, ρ0 elsewhere: the density of ``gc_density="tension"`` (module doc)."""
+    return jnp.where(p < 0, rho, jnp.asarray(rho0, rho.dtype))
