@@ -29,6 +29,7 @@ WALL_SOURCES = ("relative", "normal")
 WALL_SOURCES_BODY = ("as_walls", *WALL_SOURCES)
 WALL_CONTINUATIONS = ("one_sided", "gradient")
 BODY_REACTIONS = ("symmetric", "pairs")
+PROJECTIONS = ("approximate", "exact")
 
 
 #: The model's leaves: the float parameters a step reads from its traced ``model`` argument.
@@ -157,6 +158,10 @@ class Model:
     projection_passes: how many times the step projects u* (docs/method.md §5.8), in [1, 4];
         1 (default) is the paper's single PPE solve. Each further pass solves the same PPE for a
         pressure increment whose source is the HS divergence left in the corrected velocity.
+    projection: ``"approximate"`` (default, the paper's: the HL Laplacian stands for the
+        divergence of the corrector's gradient) or ``"exact"`` (docs/method.md §5.8: the PPE's
+        operator is that divergence itself, D(G p), solved by GMRES from the HL solution; for
+        scenes without walls or bodies).
     courant: C_u in Δt = C_u dx / max|u| (docs/method.md §4), in (0, 1].
     clamp_negative: clamp negative pressure to 0 after the solve (off by default).
     shifting: Fickian particle-shifting coefficient A (Lind et al. 2012) applied after the
@@ -208,6 +213,7 @@ class Model:
     wall_continuation: str = "one_sided"
     body_reaction: str = "symmetric"
     projection_passes: int = 1
+    projection: str = "approximate"
 
     def __post_init__(self):
         _check_choice("gradient", self.gradient, GRADIENTS)
@@ -252,6 +258,10 @@ class Model:
         _check_range("shifting", self.shifting, 0.0, 100.0)
         _check_range("nu_num", self.nu_num, 0.0, 0.1)
         _check_range("density_relaxation", self.density_relaxation, 0.0, 1.0)
+        _check_choice("projection", self.projection, PROJECTIONS)
+        if self.projection == "exact" and self.projection_passes != 1:
+            raise ValueError(f"projection = 'exact' solves the projection itself: "
+                             f"projection_passes = {self.projection_passes!r} must be 1")
         if (isinstance(self.projection_passes, bool) or not isinstance(self.projection_passes, int)
                 or not 1 <= self.projection_passes <= 4):
             raise ValueError(f"projection_passes = {self.projection_passes!r} must be a whole "

@@ -252,6 +252,28 @@ def two_level(sys: System, comp: Components, matvec, dinv: Array, cells: Array,
     return cs.v_cycle(matvec, dinv, agg, sweeps=sweeps)
 
 
+def operator_and_preconditioner(sys: System, comp: Components, preconditioner: str,
+                                coarse: tuple[Array, cs.CoarseGrid] | None = None,
+                                sweeps: int = 0):
+    """(K_red x, r ↦ M⁻¹ r) for :func:`solve` (its ``preconditioner``, ``coarse``, ``sweeps``)."""
+    matvec, diag = make_operator(sys, comp)
+    diag_c = lax.stop_gradient(diag if preconditioner != "none" else jnp.ones_like(diag))
+    dinv = jnp.where(diag_c != 0, 1.0 / diag_c, 1.0)
+    if preconditioner == "two-level":
+        if coarse is None:
+            raise ValueError('preconditioner = "two-level" needs coarse = (cells, grid)')
+        if sweeps < 0:
+            raise ValueError(f"sweeps = {sweeps} must be >= 0")
+        # the preconditioner is a constant of the solve: its derivative is the operator's alone
+        return matvec, two_level(sys, comp, lambda x: lax.stop_gradient(matvec(x)), dinv,
+                                 coarse[0], coarse[1], sweeps=sweeps)
+
+    def precond(r):
+        return dinv * r
+
+    return matvec, precond
+
+
 def solve(sys: System, source: Array, offset: Array, x0: Array, *, tol: float, maxiter: int,
           mean_of: Array | None = None, preconditioner: str = "jacobi",
           warm_start: bool = True, coarse: tuple[Array, cs.CoarseGrid] | None = None,
@@ -270,25 +292,12 @@ def solve(sys: System, source: Array, offset: Array, x0: Array, *, tol: float, m
         raise ValueError(f"preconditioner = {preconditioner!r} is not one of "
                          f"{', '.join(SOLVE_PRECONDITIONERS)}")
     comp = isolated_components(sys)
-    matvec, diag = make_operator(sys, comp)
+    matvec, precond = operator_and_preconditioner(sys, comp, preconditioner, coarse, sweeps)
     rhs = reduce_rhs(sys, source, offset)
     rhs = rhs - _component_mean(comp, rhs)  # the consistent part of an isolated set's source
     x0 = lax.stop_gradient(jnp.where(sys.unknown, x0, 0.0))
     previous_mean = _component_mean(comp, x0, mean_of)
     x_start = x0 if warm_start else jnp.zeros_like(x0)
-    diag_c = lax.stop_gradient(diag if preconditioner != "none" else jnp.ones_like(diag))
-    dinv = jnp.where(diag_c != 0, 1.0 / diag_c, 1.0)
-    if preconditioner == "two-level":
-        if coarse is None:
-            raise ValueError('preconditioner = "two-level" needs coarse = (cells, grid)')
-        if sweeps < 0:
-            raise ValueError(f"sweeps = {sweeps} must be >= 0")
-        # the preconditioner is a constant of the solve: its derivative is the operator's alone
-        precond = two_level(sys, comp, lambda x: lax.stop_gradient(matvec(x)), dinv,
-                            coarse[0], coarse[1], sweeps=sweeps)
-    else:
-        def precond(r):
-            return dinv * r
 
     def fwd_solve(mv, b):
         return pcg(mv, b, x_start, precond, tol=tol, maxiter=maxiter)

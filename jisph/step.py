@@ -18,7 +18,7 @@ import numpy as np
 from jax_md.partition import PEC
 
 from jisph import assembly as asm
-from jisph import coarse, energy, ppe, rigid
+from jisph import coarse, energy, ppe, projection, rigid
 from jisph import operators as ops
 from jisph import stages as sg
 from jisph import timecontrol as tc
@@ -86,6 +86,10 @@ def make_step(
     the packing's scatter costs more than it saves (measured: experiments/packing_crossover.py).
     """
     lay = sg.make_layout(kind, wall_of, body)
+    if model.projection == "exact" and (lay.has_walls or lay.has_body):
+        raise ValueError("projection = 'exact' is built for scenes without walls or bodies "
+                         "(docs/method.md §5.8); this scene has "
+                         + ("walls" if lay.has_walls else "a body"))
     update_nbrs = search.update if neighbour_update is None else neighbour_update
     h = model.h_over_dx * physics.dx
     rho0 = physics.rho0
@@ -213,6 +217,20 @@ def make_step(
                 info = info._replace(iterations=info.iterations + more.iterations,
                                      converged=info.converged & more.converged,
                                      residual=jnp.maximum(info.residual, more.residual))
+        if model.projection == "exact":  # §5.8: D(G p) = S itself, from the HL solution
+            pw, system = system_for(unknown)
+            source = source_for(u_star, pw, first=True)
+
+            def d_of_g(p):
+                g_p = jnp.where(lay.solved[:, None], grad_of(p, wc, near), 0.0)
+                return -ops.density_rate(pr, g_p, pn.m) / rho0
+
+            _, precond = ppe.operator_and_preconditioner(
+                system, ppe.isolated_components(system), preconditioner,
+                None if grid is None else (grid.cells(r_star), grid))
+            p_new, residual = projection.exact_solve(system.unknown, source, d_of_g, p_new,
+                                                     precond=precond, tol=tol)
+            info = info._replace(residual=residual, converged=residual <= 10 * tol)
         if model.clamp_negative:
             p_new = jnp.maximum(p_new, 0.0)
         return p_new, info, wc, near
