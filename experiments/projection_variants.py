@@ -29,7 +29,7 @@ VARIANTS = {"one solve": {}, "two passes": {"projection_passes": 2},
             "exact": {"projection": "exact"}}
 CASES = (  # (scene, model, jitter)
     ("still tank", "MODEL1", 0.2), ("still tank", "MODEL2", 0.3), ("still tank", "MODEL4", 0.3),
-    ("patch", "MODEL1", 0.2), ("patch", "MODEL2", 0.3), ("patch", "MODEL4", 0.3),
+    ("patch", "MODEL1", 0.3), ("patch", "MODEL2", 0.3), ("patch", "MODEL4", 0.3),
 )
 
 
