@@ -105,6 +105,11 @@ def _restrict(sys: System, z: Array) -> Array:
     return z + jax.ops.segment_sum(jnp.where(sys.dummy, z, 0.0), sys.group, z.shape[0])
 
 
+def restrict(sys: System, z: Array) -> Array:
+    """Pᵀ z: each dummy's row added to its wall's (the lumped rows), z as it is without."""
+    return _restrict(sys, z)
+
+
 def full_laplacian(a: Array, j: Array, y: Array) -> Array:
     """(K y)_i = Σ_j a_ij (y_i − y_j) for every particle."""
     return jnp.sum(a, axis=1) * y - jnp.sum(a * gather(y, j), axis=1)

@@ -3,10 +3,11 @@ own gradient as its operator.
 
 The paper's PPE, A p = S, has the HL Laplacian A standing in for D∘G, the HS divergence D of the
 corrector's gradient G. Where the two differ the corrected velocity keeps a divergence, and
-where A⁻¹DG has eigenvalues below 0 or above 2 the step amplifies it (§5.7). Here the operator
-is D∘G itself, applied matrix-free (one gradient and one divergence per product). It is not
-symmetric (G is not −Dᵀ for GC), so it is solved by restarted GMRES, started from the HL
-solution and preconditioned with the HL system's own preconditioner.
+where A⁻¹DG has eigenvalues below 0 or above 2 the step amplifies it (§5.7). Here the PPE is
+that the source of the corrected velocity vanish, S(u* − Δt G p) = 0 on every unknown row,
+applied matrix-free (one gradient and one source per product). It is not symmetric (G is not
+−Dᵀ with L_i in it), so it is solved by restarted GMRES, started from the HL solution and
+preconditioned with the HL system's own preconditioner.
 """
 
 from __future__ import annotations
@@ -20,8 +21,7 @@ from jax import Array
 
 def exact_solve(
     unknown: Array,
-    source: Array,
-    d_of_g: Callable[[Array], Array],
+    left_over: Callable[[Array], Array],
     x0: Array,
     *,
     precond: Callable[[Array], Array],
@@ -29,23 +29,26 @@ def exact_solve(
     restart: int = 100,
     maxiter: int = 60,
 ) -> tuple[Array, Array]:
-    """p with D(G p) = S on the ``unknown`` rows and p = 0 elsewhere (the free surface).
+    """x with left_over(x) = 0 on the ``unknown`` rows (x = 0 elsewhere).
 
-    d_of_g: p ↦ D(G p) (N,) [1/s²] for a pressure p (N,) [Pa]; source: S (N,); x0: the start
-    (the HL solution); precond: r ↦ an approximation of (−A)⁻¹ r. Returns (p, the relative
-    residual ‖S − D(G p)‖/‖S‖ over the unknown rows).
+    left_over: x ↦ the PPE source of the velocity corrected with p = P x + c, (N,) [1/s²], zero
+    off the unknown rows; its Jacobian ≈ the HL system's K. It is linearised at x0 (the HL
+    solution) and one Newton step is solved by GMRES, exact where left_over is affine (the dry
+    walls' continuation takes a max: there the step's active branch). precond: r ↦ an
+    approximation of K⁻¹ r. Returns (x, ‖left_over(x)‖ / ‖left_over(x0)‖).
     """
+    x0 = jnp.where(unknown, x0, 0.0)
+    f0, jvp = jax.linearize(left_over, x0)
 
-    def k(x):  # −D∘G on the unknowns, the identity elsewhere: the sign of the HL system's K
-        return jnp.where(unknown, -d_of_g(jnp.where(unknown, x, 0.0)), x)
+    def k(dx):  # the identity off the unknowns
+        return jnp.where(unknown, jvp(dx), dx)
 
-    b = jnp.where(unknown, -source, 0.0)
-    x, _ = jax.scipy.sparse.linalg.gmres(k, b, x0=jnp.where(unknown, x0, 0.0), tol=tol,
-                                         restart=restart, maxiter=maxiter, M=precond,
-                                         solve_method="batched")
-    x = jnp.where(unknown, x, 0.0)
+    b = jnp.where(unknown, -f0, 0.0)
+    dx, _ = jax.scipy.sparse.linalg.gmres(k, b, x0=jnp.zeros_like(b), tol=tol, restart=restart,
+                                          maxiter=maxiter, M=precond, solve_method="batched")
+    x = jnp.where(unknown, x0 + dx, 0.0)
     bnorm = jnp.maximum(jnp.linalg.norm(b), jnp.finfo(b.dtype).tiny)
-    return x, jnp.linalg.norm(b - k(x)) / bnorm
+    return x, jnp.linalg.norm(left_over(x)) / bnorm
 
 
 __all__ = ["exact_solve"]

@@ -87,6 +87,7 @@ def make_step(
     """
     lay = sg.make_layout(kind, wall_of, body)
     if model.projection == "exact" and (lay.has_walls or lay.has_body):
+        # with the wall rows its GMRES does not converge (docs/method.md §5.8)
         raise ValueError("projection = 'exact' is built for scenes without walls or bodies "
                          "(docs/method.md §5.8); this scene has "
                          + ("walls" if lay.has_walls else "a body"))
@@ -172,17 +173,21 @@ def make_step(
                                   g=g, wall_flux=model.wall_flux, normals=normals,
                                   normal_rows=normal_rows)
 
+        def offset_for(system, wc):
+            """c: the dummies' offsets, and the dry boundary's continued pⁿ (Dirichlet)."""
+            if wc is None:
+                return dummies
+            return jnp.where(wc.dry, asm.continue_pressure(wc, pr, pn.p, r_star, lay), dummies)
+
         def solve_for(unknown, x0):
             pw, system = system_for(unknown)
             source = source_for(u_star, pw, first=True)
-            offset = dummies
             wc = None
             if lay.has_walls:  # dry boundary is Dirichlet at the fluid's continued pressure (p^n)
                 wc = asm.wall_continuation(pr, pn.m, system.unknown, lay, rho0=rho0,
                                            det_min=model.det_min, g=g, body_state=body_st,
                                            mode=model.wall_continuation)
-                offset = jnp.where(wc.dry, asm.continue_pressure(wc, pr, pn.p, r_star, lay),
-                                   offset)
+            offset = offset_for(system, wc)
             p_new, info = ppe.solve(system, source, offset, x0, tol=tol,
                                     maxiter=physics.cg_maxiter, mean_of=lay.fluid,
                                     preconditioner=preconditioner,
@@ -217,19 +222,23 @@ def make_step(
                 info = info._replace(iterations=info.iterations + more.iterations,
                                      converged=info.converged & more.converged,
                                      residual=jnp.maximum(info.residual, more.residual))
-        if model.projection == "exact":  # §5.8: D(G p) = S itself, from the HL solution
+        if model.projection == "exact":  # §5.8: the source of the corrected velocity vanishes
             pw, system = system_for(unknown)
-            source = source_for(u_star, pw, first=True)
+            offset = offset_for(system, wc)
 
-            def d_of_g(p):
-                g_p = jnp.where(lay.solved[:, None], grad_of(p, wc, near), 0.0)
-                return -ops.density_rate(pr, g_p, pn.m) / rho0
+            def left_over(x):
+                """restrict(S(u* − Δt G p)) on the unknown rows, p = P x + c: affine in x."""
+                p = ppe.expand_solution(system, x, offset)
+                u = jnp.where(lay.solved[:, None], u_star - dt * grad_of(p, wc, near), u_star)
+                return jnp.where(system.unknown,
+                                 ppe.restrict(system, source_for(u, pw, first=True)), 0.0)
 
             _, precond = ppe.operator_and_preconditioner(
                 system, ppe.isolated_components(system), preconditioner,
                 None if grid is None else (grid.cells(r_star), grid))
-            p_new, residual = projection.exact_solve(system.unknown, source, d_of_g, p_new,
-                                                     precond=precond, tol=tol)
+            x, residual = projection.exact_solve(system.unknown, left_over, p_new,
+                                                 precond=precond, tol=tol)
+            p_new = ppe.expand_solution(system, x, offset)
             info = info._replace(residual=residual, converged=residual <= 10 * tol)
         if model.clamp_negative:
             p_new = jnp.maximum(p_new, 0.0)
