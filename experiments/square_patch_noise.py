@@ -76,7 +76,7 @@ def main(argv: list[str] | None = None) -> None:
     for item in a.runs:
         if "=" not in item:
             ap.error(f"{item!r}: expected NAME=DIR")
-        name, d = item.split("=", 1)
+        name, d = item.rsplit("=", 1)  # a name may hold "=" (FIELD=VALUE), a path not
         res = decompose(Path(d) / "runs", model=a.model, l_over_dx=a.l_over_dx, window=a.window)
         rows.append((name, res))
         print(f"{name:40s} max {res['max_err_pct']:5.2f} %"
@@ -97,8 +97,10 @@ def main(argv: list[str] | None = None) -> None:
     import matplotlib.pyplot as plt
 
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4), gridspec_kw={"width_ratios": [2, 1]})
-    for name, r in rows:
-        ax.plot(r["t"][r["inner"]], 100 * r["smooth"][r["inner"]] / abs(r["p_c0_pa"]), label=name)
+    scale = abs(float(sp.reference_center_pressure(np.zeros(1))[0]))
+    for i, (name, r) in enumerate(rows):
+        ax.plot(r["t"][r["inner"]], 100 * r["smooth"][r["inner"]] / scale, label=name,
+                color=plt.cm.tab20(i % 20), lw=1.0)
     ax.axhline(3, color="k", lw=0.6, ls=":")
     ax.axhline(-3, color="k", lw=0.6, ls=":")
     ax.set_xlabel("tω")

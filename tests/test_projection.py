@@ -66,3 +66,18 @@ def test_the_exact_projection_refuses_walls():
         jisph.Simulation(scene, model).make_step()
     with pytest.raises(ValueError, match="projection_passes"):
         jisph.get_model("MODEL4", projection="exact", projection_passes=2)
+
+
+def test_the_exact_projection_has_no_period_two_mode_on_a_jittered_patch():
+    """CISPH's over-correction (docs/method.md §5.7) is A ≠ DG: with the exact operator the
+    velocity map's smallest eigenvalue on a layout jittered by ±0.3 dx is above −1."""
+    from jisph.spectrum import step_spectrum
+
+    def smallest(projection):
+        model = jisph.get_model("MODEL1", projection=projection)
+        sim = jisph.Simulation(sp.build(h_over_dx=model.h_over_dx, l_over_dx=12, jitter=0.3,
+                                        seed=0), model)
+        return step_spectrum(sim, k=2).extreme("SR")[0].real
+
+    assert smallest("approximate") < -1.2  # measured −1.44: a period-2 mode
+    assert smallest("exact") > -0.5  # measured −0.30
