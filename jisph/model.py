@@ -343,7 +343,9 @@ class Model:
             for name, value in (("shifting", self.shifting), ("nu_num", self.nu_num),
                                 ("density_relaxation", self.density_relaxation))
             if value > 0
-        ] + (["surface mirror"] if self.surface_mirror else [])
+        ] + (["surface mirror"] if self.surface_mirror else []) + (
+            [f"{self.projection_passes} projection passes"] if self.projection_passes > 1 else []
+        ) + (["exact projection"] if self.projection == "exact" else [])
         return scheme + (f" + {', '.join(extras)}" if extras else "")
 
     def to_dict(self) -> dict:

@@ -173,7 +173,7 @@ def make_step(
                                   g=g, wall_flux=model.wall_flux, normals=normals,
                                   normal_rows=normal_rows)
 
-        def offset_for(system, wc):
+        def offset_for(wc):
             """c: the dummies' offsets, and the dry boundary's continued pⁿ (Dirichlet)."""
             if wc is None:
                 return dummies
@@ -187,7 +187,7 @@ def make_step(
                 wc = asm.wall_continuation(pr, pn.m, system.unknown, lay, rho0=rho0,
                                            det_min=model.det_min, g=g, body_state=body_st,
                                            mode=model.wall_continuation)
-            offset = offset_for(system, wc)
+            offset = offset_for(wc)
             p_new, info = ppe.solve(system, source, offset, x0, tol=tol,
                                     maxiter=physics.cg_maxiter, mean_of=lay.fluid,
                                     preconditioner=preconditioner,
@@ -224,7 +224,7 @@ def make_step(
                                      residual=jnp.maximum(info.residual, more.residual))
         if model.projection == "exact":  # §5.8: the source of the corrected velocity vanishes
             pw, system = system_for(unknown)
-            offset = offset_for(system, wc)
+            offset = offset_for(wc)
 
             def left_over(x):
                 """restrict(S(u* − Δt G p)) on the unknown rows, p = P x + c: affine in x."""

@@ -11,7 +11,7 @@ LAYERS = {
     0: ["jisph._version", "jisph._threads", "jisph._jax_md", "jisph.kernel", "jisph.state",
         "jisph.physics", "jisph.neighbours"],
     1: ["jisph.model", "jisph.operators", "jisph.timecontrol", "jisph.energy"],
-    2: ["jisph.ppe", "jisph.coarse", "jisph.rigid", "jisph.transforms"],
+    2: ["jisph.ppe", "jisph.coarse", "jisph.projection", "jisph.rigid", "jisph.transforms"],
     3: ["jisph.stages", "jisph.assembly", "jisph.probes", "jisph.scenes"],
     4: ["jisph.step"],
     5: ["jisph.rollout"],
