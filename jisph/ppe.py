@@ -98,16 +98,11 @@ def _expand(sys: System, x: Array) -> Array:
     return xu[sys.group] if sys.lump else xu
 
 
-def _restrict(sys: System, z: Array) -> Array:
-    """Pᵀ z: dummy rows added to their wall's row."""
+def restrict(sys: System, z: Array) -> Array:
+    """Pᵀ z: each dummy's row added to its wall's (the lumped rows), z as it is without."""
     if not sys.lump:
         return z
     return z + jax.ops.segment_sum(jnp.where(sys.dummy, z, 0.0), sys.group, z.shape[0])
-
-
-def restrict(sys: System, z: Array) -> Array:
-    """Pᵀ z: each dummy's row added to its wall's (the lumped rows), z as it is without."""
-    return _restrict(sys, z)
 
 
 def full_laplacian(a: Array, j: Array, y: Array) -> Array:
@@ -179,7 +174,7 @@ def make_operator(sys: System, comp: Components | None = None):
     weight = None
 
     def matvec(x: Array) -> Array:
-        z = _restrict(sys, full_laplacian(sys.a, sys.j, _expand(sys, x)))
+        z = restrict(sys, full_laplacian(sys.a, sys.j, _expand(sys, x)))
         if sys.mirror is not None:
             z = z + sys.mirror * x
         if weight is not None:
@@ -191,7 +186,7 @@ def make_operator(sys: System, comp: Components | None = None):
         cross = jnp.where(gather(sys.group, sys.j) != sys.group[:, None], sys.a, 0.0)
     else:
         cross = sys.a
-    diag = _restrict(sys, jnp.sum(cross, axis=1))
+    diag = restrict(sys, jnp.sum(cross, axis=1))
     if sys.mirror is not None:
         diag = diag + sys.mirror
     if comp is not None:
@@ -203,7 +198,7 @@ def make_operator(sys: System, comp: Components | None = None):
 def reduce_rhs(sys: System, source: Array, offset: Array) -> Array:
     """Right-hand side of K_red x = Pᵀ(−S − K c) for Σ_j a_ij (p_j − p_i) = S_i, p = Px + c."""
     b = -source - full_laplacian(sys.a, sys.j, offset)
-    return jnp.where(sys.unknown, _restrict(sys, b), 0.0)
+    return jnp.where(sys.unknown, restrict(sys, b), 0.0)
 
 
 def expand_solution(sys: System, x: Array, offset: Array) -> Array:

@@ -33,8 +33,8 @@ def exact_solve(
 
     left_over: x ↦ the PPE source of the velocity corrected with p = P x + c, (N,) [1/s²], zero
     off the unknown rows; its Jacobian ≈ the HL system's K. It is linearised at x0 (the HL
-    solution) and one Newton step is solved by GMRES, exact where left_over is affine (the dry
-    walls' continuation takes a max: there the step's active branch). precond: r ↦ an
+    solution) and one Newton step is solved by GMRES: exact, left_over being affine in every
+    scene the option accepts (no walls, so no continued dry wall with its max). precond: r ↦ an
     approximation of K⁻¹ r. Returns (x, ‖left_over(x)‖ / ‖left_over(x0)‖).
     """
     x0 = jnp.where(unknown, x0, 0.0)

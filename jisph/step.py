@@ -179,7 +179,10 @@ def make_step(
                 return dummies
             return jnp.where(wc.dry, asm.continue_pressure(wc, pr, pn.p, r_star, lay), dummies)
 
+        coarse_of = None if grid is None else (grid.cells(r_star), grid)
+
         def solve_for(unknown, x0):
+            """(p, solve info, continuation, lumped pair weights, system, offset)."""
             pw, system = system_for(unknown)
             source = source_for(u_star, pw, first=True)
             wc = None
@@ -191,25 +194,23 @@ def make_step(
             p_new, info = ppe.solve(system, source, offset, x0, tol=tol,
                                     maxiter=physics.cg_maxiter, mean_of=lay.fluid,
                                     preconditioner=preconditioner,
-                                    warm_start=physics.cg_warm_start,
-                                    coarse=None if grid is None else (grid.cells(r_star), grid))
-            return p_new, info, wc
+                                    warm_start=physics.cg_warm_start, coarse=coarse_of)
+            return p_new, info, wc, pw, system, offset
 
         unknown = asm.ppe_unknowns(pr, surface, lay, wall_contact=model.wall_contact)
-        p_new, info, wc = solve_for(unknown, pn.p)
+        p_new, info, wc, pw, system, offset = solve_for(unknown, pn.p)
         if lay.has_walls and model.wall_contact == "compressive":
             # one pass of the active set p_wall >= 0: release the walls that pull, solve again
             pull = asm.pulling_walls(p_new, unknown, pr, surface, lay)
             again = jnp.any(pull)
             first = info
-            p_new, info, wc = jax.lax.cond(again, lambda: solve_for(unknown & ~pull, p_new),
-                                           lambda: (p_new, info, wc))
+            kept = (p_new, info, wc, pw, system, offset)
+            p_new, info, wc, pw, system, offset = jax.lax.cond(
+                again, lambda: solve_for(unknown & ~pull, p_new), lambda: kept)
             info = info._replace(
                 iterations=info.iterations + jnp.where(again, first.iterations, 0))
-            unknown = unknown & ~jnp.where(again, pull, False)
         if model.projection_passes > 1:
             # §5.8: the same operator, for the divergence the corrected velocity still carries
-            pw, system = system_for(unknown)
             zero = jnp.zeros_like(p_new)
             for _ in range(model.projection_passes - 1):
                 u_now = jnp.where(lay.solved[:, None], u_star - dt * grad_of(p_new, wc, near),
@@ -217,25 +218,21 @@ def make_step(
                 dp, more = ppe.solve(system, source_for(u_now, pw, first=False), zero, zero,
                                      tol=tol, maxiter=physics.cg_maxiter, mean_of=lay.fluid,
                                      preconditioner=preconditioner, warm_start=False,
-                                     coarse=None if grid is None else (grid.cells(r_star), grid))
+                                     coarse=coarse_of)
                 p_new = p_new + dp
                 info = info._replace(iterations=info.iterations + more.iterations,
                                      converged=info.converged & more.converged,
                                      residual=jnp.maximum(info.residual, more.residual))
         if model.projection == "exact":  # §5.8: the source of the corrected velocity vanishes
-            pw, system = system_for(unknown)
-            offset = offset_for(wc)
-
             def left_over(x):
-                """restrict(S(u* − Δt G p)) on the unknown rows, p = P x + c: affine in x."""
+                """Pᵀ S(u* − Δt G p) on the unknown rows, p = P x + c: affine in x."""
                 p = ppe.expand_solution(system, x, offset)
                 u = jnp.where(lay.solved[:, None], u_star - dt * grad_of(p, wc, near), u_star)
                 return jnp.where(system.unknown,
                                  ppe.restrict(system, source_for(u, pw, first=True)), 0.0)
 
             _, precond = ppe.operator_and_preconditioner(
-                system, ppe.isolated_components(system), preconditioner,
-                None if grid is None else (grid.cells(r_star), grid))
+                system, ppe.isolated_components(system), preconditioner, coarse_of)
             x, residual = projection.exact_solve(system.unknown, left_over, p_new,
                                                  precond=precond, tol=tol)
             p_new = ppe.expand_solution(system, x, offset)
