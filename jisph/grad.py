@@ -214,7 +214,13 @@ def central_difference(
 
     if field not in PARAMETERS:
         raise ValueError(f"field = {field!r} is not one of the model's parameters {PARAMETERS}")
-    base = float(dict(zip(PARAMETERS, jax.tree_util.tree_leaves(params), strict=True))[field])
-    plus = value(params.with_values(**{field: base + eps}))
-    minus = value(params.with_values(**{field: base - eps}))
+    leaf = dict(zip(PARAMETERS, jax.tree_util.tree_leaves(params), strict=True))[field]
+    base = float(leaf)
+
+    def shifted(v: float):
+        # the leaf's own type: a Python float beside array leaves would retrace a jitted f
+        return jnp.asarray(v, jnp.result_type(leaf)) if hasattr(leaf, "dtype") else v
+
+    plus = value(params.with_values(**{field: shifted(base + eps)}))
+    minus = value(params.with_values(**{field: shifted(base - eps)}))
     return (plus - minus) / (2.0 * eps)

@@ -35,3 +35,26 @@ import pytest  # noqa: E402
 @pytest.fixture(scope="session")
 def rng():
     return np.random.default_rng(1234)
+
+
+# Serial seconds per test file (2-core AMD EPYC, empty cache), for the order only: the workers
+# take files longest first, so that no long file starts last and leaves one core idle. A file
+# not listed counts as 5 s. Used with pytest-xdist's --no-loadscope-reorder (pyproject.toml).
+_FILE_SECONDS = {
+    "test_rigid_body.py": 170, "test_driver.py": 134, "test_ppe.py": 121, "test_grad.py": 90,
+    "test_period_two.py": 93, "test_extremes.py": 92, "test_calibrate.py": 88,
+    "test_stability.py": 88, "test_ensemble.py": 66, "test_golden.py": 64,
+    "test_dam_break.py": 61, "test_projection.py": 61, "test_still_water.py": 58,
+    "test_table1_layouts.py": 51, "test_calibrate_square_patch.py": 47,
+    "test_square_patch.py": 43, "test_hydrostatic.py": 41, "test_wall_contact.py": 40,
+    "test_table1_coarse.py": 36, "test_soak.py": 35, "test_reproduce.py": 33,
+    "test_body_momentum.py": 32, "test_bench.py": 30, "test_transforms.py": 26,
+    "test_stages.py": 24, "test_isolated.py": 24, "test_preconditioner.py": 24,
+    "test_checkpoint.py": 22, "test_imports.py": 19, "test_notebooks.py": 16,
+    "test_shifting.py": 15, "test_gc.py": 14, "test_packing.py": 12,
+}
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """Longest files first (a stable sort: each file keeps its own order)."""
+    items.sort(key=lambda item: -_FILE_SECONDS.get(item.path.name, 5))

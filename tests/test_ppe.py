@@ -206,7 +206,7 @@ def test_operator_is_symmetric_positive_definite():
     n = len(r)
     unk = np.flatnonzero(np.asarray(system.unknown))
     eye = jnp.eye(n)
-    k = np.asarray(jax.vmap(matvec)(eye[unk]))[:, unk]
+    k = np.asarray(jax.jit(jax.vmap(matvec))(eye[unk]))[:, unk]
     assert np.allclose(k, k.T, atol=1e-10 * np.abs(k).max())
     assert np.linalg.eigvalsh(0.5 * (k + k.T)).min() > 0
     assert np.allclose(np.diag(k), np.asarray(diag)[unk])
