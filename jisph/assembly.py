@@ -162,7 +162,8 @@ class WallContinuation(NamedTuple):
 
     dry: boundary particles whose group is not solved for; m_cont: M_i with V = m/ρ0 over every
     neighbour; l_cont: its renormalisation; vol0: m/ρ0 [m²]; b_rel: b − a_b [m/s²] (N, 2) for
-    the one-sided continuation, None for the gradient one; rho0 [kg/m³].
+    the one-sided continuation, None for the gradient one; rho0 [kg/m³]; approach: (N, K) the
+    kinematic continuation's increment per pair [Pa] (None: not used).
     """
 
     dry: Array
@@ -171,26 +172,55 @@ class WallContinuation(NamedTuple):
     vol0: Array
     b_rel: Array | None
     rho0: float
+    approach: Array | None = None
+
+
+def approach_increment(pr: Pairs, u: Array, dt, lay: Layout, *, rho0: float,
+                       surface: Array) -> Array:
+    """(ρ0/Δt) max(0, (u_b − u_f)·n_b) max(0, (r_f − r_b)·n_b) for each wall row b (a rigid
+    body's hull excluded) and free-surface fluid neighbour f, 0 elsewhere [Pa], (N, K): the
+    projection's wall condition ∂p/∂n = (ρ0/Δt)(u − u_b)·n on the side where the fluid closes
+    on the wall, beyond the body force's part (docs/method.md §6.2). Only surface particles:
+    an interior one has a PPE row of its own, whose source sees its approach; a surface
+    particle (p = 0) has only the wall. Not on a hull: a floating body's waterline takes
+    these pushes as a one-sided force that lifts it (the cylinder's crest +12.2 mm against
+    +7.9 without them, reference +7.7)."""
+    n = wall_normals(pr, lay)
+    u_j = ops.gather(u, pr.j)
+    v_n = jnp.sum((u[:, None, :] - u_j) * n[:, None, :], axis=-1)
+    d_n = -jnp.sum(pr.rij * n[:, None, :], axis=-1)
+    rows = lay.boundary & ~lay.body
+    fluid_j = ops.gather(lay.fluid, pr.j) & ops.gather(surface, pr.j) & pr.valid & rows[:, None]
+    return jnp.where(fluid_j, (rho0 / dt) * jnp.maximum(v_n, 0.0) * jnp.maximum(d_n, 0.0), 0.0)
 
 
 def wall_continuation(pr: Pairs, m: Array, unknown: Array, lay: Layout, *, rho0: float,
                       det_min: float, g: Array | None = None, body_state=None,
-                      mode: str = "gradient") -> WallContinuation:
+                      mode: str = "gradient", u: Array | None = None,
+                      dt=None, surface: Array | None = None) -> WallContinuation:
     """What :func:`continue_pressure` needs; mode ``"one_sided"`` (with g, the body force
-    [m/s²]) also continues hydrostatically and keeps the larger value (docs/method.md §6.2)."""
+    [m/s²]) also continues hydrostatically and keeps the larger value; ``"kinematic"`` (with
+    u [m/s], dt [s] and the free-surface flags too) adds to the hydrostatic branch the
+    surface fluid's approach
+    (:func:`approach_increment`, docs/method.md §6.2)."""
     dry = lay.boundary & ~unknown[lay.wall_of]
     vol0 = m / rho0
     m_cont = ops.correction_matrix(pr, vol0)
     l_cont, _ = ops.renormalisation(m_cont, det_min)
     b_rel = None
-    if mode == "one_sided":
+    approach = None
+    if mode == "kinematic":
+        if u is None or dt is None or surface is None:
+            raise ValueError("wall_continuation mode 'kinematic' needs u, dt and surface")
+        approach = approach_increment(pr, u, dt, lay, rho0=rho0, surface=surface)
+    if mode in ("one_sided", "kinematic"):
         b_rel = jnp.broadcast_to(g, m.shape + (2,))
         if lay.has_body and not lay.passive:
             a_pts = jnp.zeros_like(b_rel).at[lay.body_idx].set(
                 rigid.point_acceleration(body_state))
             b_rel = b_rel - a_pts
     return WallContinuation(dry=dry, m_cont=m_cont, l_cont=l_cont, vol0=vol0, b_rel=b_rel,
-                            rho0=rho0)
+                            rho0=rho0, approach=approach)
 
 
 def continue_pressure(wc: WallContinuation, pr: Pairs, p: Array, r: Array, lay: Layout) -> Array:
@@ -198,11 +228,12 @@ def continue_pressure(wc: WallContinuation, pr: Pairs, p: Array, r: Array, lay: 
     fluid's own gradient, or the larger of that and the hydrostatic continuation
     (ppe.dry_wall_pressure)."""
     grad = ops.difference_gradient(pr, p, wc.vol0, wc.l_cont)
-    return ppe.dry_wall_pressure(p, r, pr.w, pr.j, lay.fluid, wc.dry, grad, wc.b_rel, wc.rho0)
+    return ppe.dry_wall_pressure(p, r, pr.w, pr.j, lay.fluid, wc.dry, grad, wc.b_rel, wc.rho0,
+                                 approach=wc.approach)
 
 
 __all__ = [
-    "WallContinuation", "continue_pressure", "dummy_offsets", "lumped_pair_weights",
-    "mirror_diagonal", "ppe_source", "ppe_system", "ppe_unknowns", "pulling_walls",
-    "wall_continuation", "wall_normals",
+    "WallContinuation", "approach_increment", "continue_pressure", "dummy_offsets",
+    "lumped_pair_weights", "mirror_diagonal", "ppe_source", "ppe_system", "ppe_unknowns",
+    "pulling_walls", "wall_continuation", "wall_normals",
 ]

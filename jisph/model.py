@@ -27,7 +27,7 @@ SURFACE_RHO_DEEP_GATES = ("always", "tension", "interior")
 WALL_FLUXES = ("body_force", "all")
 WALL_SOURCES = ("relative", "normal")
 WALL_SOURCES_BODY = ("as_walls", *WALL_SOURCES)
-WALL_CONTINUATIONS = ("one_sided", "gradient")
+WALL_CONTINUATIONS = ("kinematic", "one_sided", "gradient")
 BODY_REACTIONS = ("symmetric", "pairs")
 PROJECTIONS = ("approximate", "exact")
 
@@ -144,12 +144,17 @@ class Model:
         hull: ``"as_walls"`` (default) whatever ``wall_source`` is, ``"relative"`` or
         ``"normal"`` (docs/method.md §9.3); scenes without a body are unaffected.
     wall_continuation: the pressure of dry and contact-line boundary particles, continued from
-        each fluid neighbour f: ``"one_sided"`` (default) the larger of p_f + ∇p_f·(r_b − r_f),
+        each fluid neighbour f: ``"kinematic"`` (default) the larger of p_f + ∇p_f·(r_b − r_f),
         along the fluid's own gradient (right where the fluid falls freely along the wall), and
-        the hydrostatic p_f + ρ0 (b − a_b)·(r_b − r_f) (right where the wall holds the fluid up);
-        ``"gradient"`` the first alone, which leaves a film one particle thick on a floor (every
-        particle at p = 0) unsupported: in the dam break at a/40 MODEL1 loses the surge front's
-        tip through the floor at t = 0.225 s (docs/method.md §6.2).
+        p_f + ρ0 (b − a_b)·(r_b − r_f) + (ρ0/Δt) [(u_b − u_f)·n_b]₊ (r_f − r_b)·n_b, the
+        projection's wall condition ∂p/∂n = (ρ0/Δt)(u* − u_b)·n (hydrostatic at rest; the
+        approach term only for a free-surface f closing on the wall, which has no PPE row of
+        its own to see it); ``"one_sided"`` the same without the approach term, which lets a
+        surface particle run into a continued wall unopposed (dam break, MODEL1: through the
+        floor under the front in 3 of 5 resolutions from a/25 to a/50); ``"gradient"`` the
+        first alone, which leaves a film one particle thick on a floor (every particle at
+        p = 0) unsupported: in the dam break at a/40 MODEL1 loses the surge front's tip through
+        the floor at t = 0.225 s (docs/method.md §6.2).
     body_reaction: which fluid–body pair terms a rigid body takes with the GC gradient
         (docs/method.md §9.3): ``"symmetric"`` (default) the conservative V_j (p_i + p_j)/ρ0
         L_i∇W, which carry the buoyancy; ``"pairs"`` the exact reaction of GC's
@@ -210,7 +215,7 @@ class Model:
     wall_flux: str = "body_force"
     wall_source: str = "relative"
     wall_source_body: str = "as_walls"
-    wall_continuation: str = "one_sided"
+    wall_continuation: str = "kinematic"
     body_reaction: str = "symmetric"
     projection_passes: int = 1
     projection: str = "approximate"

@@ -321,7 +321,7 @@ def dummy_offset(r: Array, dummy: Array, group: Array, accel: Array, rho0: float
 
 def dry_wall_pressure(
     p: Array, r: Array, w: Array, j: Array, fluid: Array, dry: Array, grad_p: Array,
-    b_rel: Array | None = None, rho0: float = 1000.0,
+    b_rel: Array | None = None, rho0: float = 1000.0, approach: Array | None = None,
 ) -> Array:
     """Pressure of dry boundary particles (walls above the water, or at the contact line, and
     their dummies) continued from the fluid along the fluid's own pressure gradient:
@@ -338,13 +338,15 @@ def dry_wall_pressure(
     b_rel: (N, 2) body force minus the boundary particle's own acceleration, b − a_b [m/s²]:
     given, each fluid neighbour's continuation is the larger of the gradient one and the
     hydrostatic p_f + ρ0 (b − a_b)·(r_b − r_f), so that a wall under a film one particle thick
-    (all at p = 0, no gradient) still carries its weight.
+    (all at p = 0, no gradient) still carries its weight. approach: (N, K) [Pa] added to the
+    hydrostatic branch per pair (the kinematic continuation, assembly.approach_increment).
     """
     wf = jnp.where(gather(fluid, j), w, 0.0)
     dr = r[:, None, :] - gather(r, j)
     ext = gather(p, j) + jnp.sum(dr * gather(grad_p, j), axis=-1)
     if b_rel is not None:
-        ext = jnp.maximum(ext, gather(p, j) + rho0 * jnp.sum(dr * b_rel[:, None, :], axis=-1))
+        hydro = gather(p, j) + rho0 * jnp.sum(dr * b_rel[:, None, :], axis=-1)
+        ext = jnp.maximum(ext, hydro if approach is None else hydro + approach)
     den = jnp.sum(wf, axis=1)
     pb = jnp.sum(wf * ext, axis=1) / jnp.where(den > 0, den, 1.0)
     return jnp.where(dry & (den > 0), pb, p)

@@ -189,7 +189,8 @@ def make_step(
             if lay.has_walls:  # dry boundary is Dirichlet at the fluid's continued pressure (p^n)
                 wc = asm.wall_continuation(pr, pn.m, system.unknown, lay, rho0=rho0,
                                            det_min=model.det_min, g=g, body_state=body_st,
-                                           mode=model.wall_continuation)
+                                           mode=model.wall_continuation, u=pn.u, dt=dt,
+                                           surface=surface)
             offset = offset_for(wc)
             p_new, info = ppe.solve(system, source, offset, x0, tol=tol,
                                     maxiter=physics.cg_maxiter, mean_of=lay.fluid,

@@ -82,9 +82,11 @@ def test_extent_probes_follow_the_fluid():
 
 @pytest.fixture(scope="module")
 def collapse():
-    """MODEL1 at dx = a/20 (800 fluid particles) to T = 3."""
+    """MODEL1 at dx = a/25 (1 250 fluid particles) to T = 3: with the continuation that
+    ignores a surface particle's approach (``wall_continuation="one_sided"``) a particle under
+    the surge front goes through the floor at T = 2.40 here (docs/method.md §6.2)."""
     model = jisph.MODEL1
-    scene = db.build(h_over_dx=model.h_over_dx, dx=A / 20)
+    scene = db.build(h_over_dx=model.h_over_dx, dx=A / 25)
     res = jisph.Simulation(scene, model).run(3.0 * db.time_scale(A), progress=False,
                                              chunk_steps=100)
     return scene, res
@@ -93,10 +95,10 @@ def collapse():
 def test_the_walls_hold_the_collapse(collapse):
     """No particle goes through a wall (the run would stop with WallCrossingError). Before the
     contact-line walls and the fluid-gradient continuation on dry walls, a surface particle
-    sliding down the left wall went through it at t ≈ 0.11 s (docs/method.md §6.2); at a/40 one
-    still does at t ≈ 0.13 s (README, Known problems). The surge reaches the right wall at
-    T ≈ 2.9 and one particle of its run-up jet passes over the wall top by T = 3 (measured: 1
-    of 800 outside the tank, at x = 4.09 a, y = 3.14 a; the wall top is at 3a)."""
+    sliding down the left wall went through it at t ≈ 0.11 s, and before the kinematic
+    continuation one under the front went through the floor (docs/method.md §6.2). The surge
+    reaches the right wall at T ≈ 2.9; a particle of its run-up jet may pass over the wall top
+    by T = 3 (measured: none of 1 250 outside the tank)."""
     scene, res = collapse
     assert res.time[-1] == pytest.approx(3.0 * db.time_scale(A))
     r = np.asarray(res.state.particles.r)[scene.kind == Kind.FLUID]
@@ -107,22 +109,23 @@ def test_the_walls_hold_the_collapse(collapse):
 
 
 def test_the_collapse_stays_under_the_energy_watchs_default(collapse):
-    """The collapse makes 7.2e-3 of M g H (2a) that gravity did not give it by t ≈ 0.16 s and
-    loses it against the right wall (docs/method.md §4.1): under the default tolerance 1e-2."""
+    """The collapse makes energy that gravity did not give it (7.2e-3 of M g H (2a) by
+    t ≈ 0.16 s at a/20, docs/method.md §4.1) and loses it against the right wall; measured
+    here 4.6e-3: under the default tolerance 1e-2."""
     _, res = collapse
     assert res.extra["energy"] is None
     assert 0.0 <= res.extra["energy_created"] < 1e-2
 
 
 def test_surge_front_against_the_experiments(collapse):
-    """Front Z(T) against Koshizuka & Oka over T ≤ 3: mean relative error 11.6 % (max 22 %),
-    against Martin & Moyce 17.3 %: the free-slip front runs ahead of both experiments."""
+    """Front Z(T) against Koshizuka & Oka over T ≤ 3: mean relative error 7.3 % (max 17 %),
+    against Martin & Moyce 10.7 %: the free-slip front runs ahead of both experiments."""
     _, res = collapse
     t, z = res.time / db.time_scale(A), res.probes["front"] / A
     t_ko, z_ko = db.front_data()["koshizuka_oka"]
     sel = t_ko <= t[-1]
     err = np.abs(np.interp(t_ko[sel], t, z) - z_ko[sel]) / z_ko[sel]
-    assert err.mean() < 0.15
+    assert err.mean() < 0.10
     assert 3.0 < z[-1] < 4.5  # the front has run most of the tank, not splashed out of it
 
 

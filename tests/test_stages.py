@@ -384,12 +384,15 @@ def test_runs_end_on_t_end_from_a_few_ulps_short(dtype, t_end):
             assert not bool(active)
 
 
-@pytest.mark.parametrize("mode", ["one_sided", "gradient"])
-def test_a_floor_carries_the_weight_of_a_film_one_particle_thick(mode):
+@pytest.mark.parametrize("mode,falling", [("one_sided", 0.0), ("gradient", 0.0),
+                                          ("kinematic", 0.0), ("kinematic", 0.2)])
+def test_a_floor_carries_the_weight_of_a_film_one_particle_thick(mode, falling):
     """Every particle of a one-row film is on the surface (p = 0), so the fluid's own gradient
     is 0 and the floor continued along it carries nothing; continued one-sidedly the floor and
     its dummies take the hydrostatic field below the film, and GC (exact for linear p) gives
-    the film exactly the acceleration that cancels gravity."""
+    the film exactly the acceleration that cancels gravity. Falling at v onto the floor, the
+    kinematic continuation adds ρ0 (v/Δt) d_n, linear in the depth too: GC gives the film
+    exactly g + v/Δt, which stops it in the step (docs/method.md §6.2)."""
     from jisph.scenes.builder import SceneBuilder
 
     dx = 0.01
@@ -410,16 +413,18 @@ def test_a_floor_carries_the_weight_of_a_film_one_particle_thick(mode):
     assert np.asarray(surface)[fl].all()
     unknown = asm.ppe_unknowns(pr, surface, lay, wall_contact=model.wall_contact)
     system = asm.ppe_system(pr, jnp.zeros_like(pr.w), unknown, lay, lump=True)
+    u = jnp.where(lay.fluid[:, None], jnp.array([0.0, -falling]), 0.0)
+    dt = 1e-3
     wc = asm.wall_continuation(pr, p0.m, system.unknown, lay, rho0=1000.0, det_min=model.det_min,
-                               g=jnp.array([0.0, -G]), mode=mode)
+                               g=jnp.array([0.0, -G]), mode=mode, u=u, dt=dt, surface=surface)
     p = asm.continue_pressure(wc, pr, jnp.zeros_like(p0.p), p0.r, lay)
     corr = sg.pressure_gradient(pr, p, p, p0.rho, p0.m, lay, model, rho0=1000.0,
                                 m_cont=wc.m_cont)
     r = np.asarray(p0.r)
-    middle = fl & (np.abs(r[:, 0] - 0.1) < 0.05)
+    middle = fl & (np.abs(r[:, 0] - 0.1) < 0.04)  # away from the side walls' tilted normals
     acc_y = -np.asarray(corr.grad_p)[middle, 1]
-    if mode == "one_sided":
-        np.testing.assert_allclose(acc_y, G, rtol=1e-9)
+    if mode in ("one_sided", "kinematic"):
+        np.testing.assert_allclose(acc_y, G + falling / dt, rtol=1e-9)
     else:
         np.testing.assert_allclose(acc_y, 0.0, atol=1e-9)
 

@@ -21,8 +21,12 @@ DX = 0.01
 V = 0.2
 
 
-def _one_step(mode: str, v: float, *, source: str = "relative", axis: int = 1):
-    model = get_model("MODEL1", wall_contact=mode, wall_source=source)
+def _one_step(mode: str, v: float, *, source: str = "relative", axis: int = 1,
+              continuation: str = "one_sided"):
+    """One step of the film and the jet; the continuation defaults to the one without the
+    approach term, whose defect the first tests show."""
+    model = get_model("MODEL1", wall_contact=mode, wall_source=source,
+                      wall_continuation=continuation)
     b = SceneBuilder(dx=DX, h_over_dx=model.h_over_dx, name="film-and-jet")
     b.add_tank(width=0.2, height=0.08)
     b.add_fluid((DX, DX), (0.09, DX + 1e-9))  # the film
@@ -57,6 +61,9 @@ def steps():
     out[("normal", -V)] = _one_step("compressive", -V, source="normal")
     for source in ("relative", "normal"):
         out[(source, "slide")] = _one_step("compressive", V, source=source, axis=0)
+    for v in (-V, V):
+        out[("kinematic", v)] = _one_step("continued", v, continuation="kinematic")
+    out[("kinematic", "slide")] = _one_step("continued", V, axis=0, continuation="kinematic")
     return out
 
 
@@ -96,6 +103,22 @@ def test_the_relative_velocity_drags_a_front_sliding_along_a_wall(steps):
 
 def test_the_normal_approach_lets_a_front_slide_along_a_wall(steps):
     front = steps[("normal", "slide")]
+    np.testing.assert_allclose(front[:, 0], V, rtol=1e-9)
+    np.testing.assert_allclose(front[:, 1], 0.0, atol=1e-9 * V)
+
+
+def test_a_kinematic_continuation_pushes_back_a_film_and_a_jet(steps):
+    """The continued wall takes the fluid's approach along its normal into its pressure
+    (the projection's wall condition, docs/method.md §6.2): no second solve."""
+    film, jet, _ = steps[("kinematic", -V)]
+    assert np.all(np.abs(film) < 1e-3 * V)  # measured ≤ 8e-6 V: the approach is taken out
+    assert np.all(jet > -0.5 * V)  # measured -0.465 V (compressive walls: -0.63 V)
+
+
+def test_a_kinematic_continuation_holds_nothing_that_leaves_and_lets_a_front_slide(steps):
+    *_, leaving = steps[("kinematic", V)]
+    np.testing.assert_allclose(leaving, V, rtol=1e-9)
+    front = steps[("kinematic", "slide")]
     np.testing.assert_allclose(front[:, 0], V, rtol=1e-9)
     np.testing.assert_allclose(front[:, 1], 0.0, atol=1e-9 * V)
 
