@@ -67,7 +67,8 @@ def lumped_pair_weights(pr: Pairs, unknown: Array, lay: Layout, *, laplacian: st
 
 
 def wall_normals(pr: Pairs, lay: Layout) -> Array:
-    """Outward unit normal of each boundary particle, a dummy taking its wall particle's:
+    """Unit normal of each boundary particle pointing out of the wall into the fluid, a dummy
+    taking its wall particle's:
     minus the kernel gradient summed over its boundary neighbours; (N, 2), zero elsewhere
     (docs/method.md §6.2)."""
     bj = ops.gather(lay.boundary, pr.j) & pr.valid
@@ -203,6 +204,8 @@ def wall_continuation(pr: Pairs, m: Array, unknown: Array, lay: Layout, *, rho0:
     u [m/s], dt [s] and the free-surface flags too) adds to the hydrostatic branch the
     surface fluid's approach
     (:func:`approach_increment`, docs/method.md §6.2)."""
+    if mode not in ("gradient", "one_sided", "kinematic"):
+        raise ValueError(f"mode = {mode!r} is not one of gradient, one_sided, kinematic")
     dry = lay.boundary & ~unknown[lay.wall_of]
     vol0 = m / rho0
     m_cont = ops.correction_matrix(pr, vol0)

@@ -146,12 +146,13 @@ class Model:
     wall_continuation: the pressure of dry and contact-line boundary particles, continued from
         each fluid neighbour f: ``"kinematic"`` (default) the larger of p_f + ∇p_f·(r_b − r_f),
         along the fluid's own gradient (right where the fluid falls freely along the wall), and
-        p_f + ρ0 (b − a_b)·(r_b − r_f) + (ρ0/Δt) [(u_b − u_f)·n_b]₊ (r_f − r_b)·n_b, the
+        p_f + ρ0 (b − a_b)·(r_b − r_f) + (ρ0/Δt) [(u_b − u_f)·n_b]₊ [(r_f − r_b)·n_b]₊, the
         projection's wall condition ∂p/∂n = (ρ0/Δt)(u* − u_b)·n (hydrostatic at rest; the
-        approach term only for a free-surface f closing on the wall, which has no PPE row of
-        its own to see it); ``"one_sided"`` the same without the approach term, which lets a
-        surface particle run into a continued wall unopposed (dam break, MODEL1: through the
-        floor under the front in 3 of 5 resolutions from a/25 to a/50); ``"gradient"`` the
+        approach term only for a free-surface f closing on a tank wall, which has no PPE row of
+        its own to see it; a floating body's hull keeps the one-sided value); ``"one_sided"``
+        the same without the approach term, which lets a surface particle run into a continued
+        wall unopposed (dam break, MODEL1: through the floor under the front at 4 of 8
+        resolutions from a/20 to a/50); ``"gradient"`` the
         first alone, which leaves a film one particle thick on a floor (every particle at
         p = 0) unsupported: in the dam break at a/40 MODEL1 loses the surge front's tip through
         the floor at t = 0.225 s (docs/method.md §6.2).

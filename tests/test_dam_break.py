@@ -95,8 +95,8 @@ def collapse():
 def test_the_walls_hold_the_collapse(collapse):
     """No particle goes through a wall (the run would stop with WallCrossingError). Before the
     contact-line walls and the fluid-gradient continuation on dry walls, a surface particle
-    sliding down the left wall went through it at t ≈ 0.11 s, and before the kinematic
-    continuation one under the front went through the floor (docs/method.md §6.2). The surge
+    sliding down the left wall goes through it at t ≈ 0.11 s, and with the one-sided
+    continuation one under the front goes through the floor here (docs/method.md §6.2). The surge
     reaches the right wall at T ≈ 2.9; a particle of its run-up jet may pass over the wall top
     by T = 3 (measured: none of 1 250 outside the tank)."""
     scene, res = collapse

@@ -427,6 +427,29 @@ def test_a_floor_carries_the_weight_of_a_film_one_particle_thick(mode, falling):
         np.testing.assert_allclose(acc_y, G + falling / dt, rtol=1e-9)
     else:
         np.testing.assert_allclose(acc_y, 0.0, atol=1e-9)
+    if mode == "kinematic" and falling > 0:
+        approach = np.asarray(asm.approach_increment(pr, u, dt, lay, rho0=1000.0,
+                                                     surface=surface))
+        assert (approach >= 0).all() and approach.max() > 0
+        assert not approach[~np.asarray(lay.boundary)].any()
+        # the same film flagged interior: its own PPE rows would see the approach, the walls not
+        interior = jnp.zeros_like(surface)
+        assert not np.asarray(asm.approach_increment(pr, u, dt, lay, rho0=1000.0,
+                                                     surface=interior)).any()
+        wc_i = asm.wall_continuation(pr, p0.m, system.unknown, lay, rho0=1000.0,
+                                     det_min=model.det_min, g=jnp.array([0.0, -G]), mode=mode,
+                                     u=u, dt=dt, surface=interior)
+        p_i = asm.continue_pressure(wc_i, pr, jnp.zeros_like(p0.p), p0.r, lay)
+        corr_i = sg.pressure_gradient(pr, p_i, p_i, p0.rho, p0.m, lay, model, rho0=1000.0,
+                                      m_cont=wc_i.m_cont)
+        np.testing.assert_allclose(-np.asarray(corr_i.grad_p)[middle, 1], G, rtol=1e-9)
+        # a rigid body's hull keeps the one-sided value: the floor marked as a hull takes none
+        floor = np.asarray(lay.boundary) & (r[:, 1] < 0.5 * dx)
+        hull = lay._replace(body=jnp.asarray(floor))
+        on_hull = np.asarray(asm.approach_increment(pr, u, dt, hull, rho0=1000.0,
+                                                    surface=surface))
+        assert approach[floor].max() > 0 and not on_hull[floor].any()
+        np.testing.assert_array_equal(on_hull[~floor], approach[~floor])
 
 
 def test_the_normal_source_acts_on_the_rows_asked_for_only(tank):

@@ -126,6 +126,8 @@ def test_a_kinematic_continuation_holds_nothing_that_leaves_and_lets_a_front_sli
 def test_wall_contact_choices_are_named():
     with pytest.raises(ValueError, match="wall_contact"):
         get_model("MODEL1", wall_contact="sticky")
+    with pytest.raises(ValueError, match="wall_continuation = 'mirror' is not one of kinematic"):
+        get_model("MODEL1", wall_continuation="mirror")
 
 
 def test_wall_source_choices_are_named():
