@@ -67,3 +67,52 @@ def test_the_experiment_scripts_are_the_cli():
                          text=True, timeout=120)
     assert out.returncode == 0 and "jisph reproduce dam-break" in out.stdout
     assert "--lod" in out.stdout
+
+
+def test_table1_cells_run_apart_merge_into_one_table(tmp_path):
+    """experiments/table1_merge.py: cells reproduced one per call become one table (model,
+    case order), the failed cell named with its time, every cell's commit kept."""
+    import importlib.util
+    from pathlib import Path
+
+    import numpy as np
+
+    spec = importlib.util.spec_from_file_location(
+        "table1_merge", Path(__file__).parents[1] / "experiments" / "table1_merge.py")
+    merge = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(merge)
+    cells = [("MODEL4", "CASE3", "8.3631", "ok", "", "abc"),
+             ("MODEL2", "CASE2", "nan", "unstable",
+              "particle 814 is outside the box at step 2000, t = 0.5 s; enlarge", "def")]
+    folders = []
+    for model, case, rmse, status, error, commit in cells:
+        d = tmp_path / f"{model}_{case}"
+        (d / "series").mkdir(parents=True)
+        (d / "table1.csv").write_text(f"model,case,rmse_wall,rmse_probe\n{model},{case},{rmse},"
+                                      f"{rmse}\n")
+        (d / "table1_diagnostics.csv").write_text(
+            f"model,case,status,n,wall_s,error\n{model},{case},{status},4739,12.5,\"{error}\"\n")
+        (d / "manifest.json").write_text(json.dumps({
+            "command": f"jisph reproduce table1 --models {model}", "commit": commit,
+            "machine": "test", "date": "2026-01-01T00:00:00+00:00", "width": 1.0,
+            "dx": 0.005, "t_end": 1.0, "dtype": "float64", "layout": "relaxed", "seed": 0}))
+        if status == "ok":
+            t = np.linspace(0.0, 1.0, 11)
+            np.savetxt(d / "series" / f"{model}_{case}.csv",
+                       np.column_stack([t, 1000 + t, 1000 + t, 1000 + 0 * t]), delimiter=",",
+                       header="t_s,p_wall_Pa,p_probe_Pa,p_theory_Pa", comments="")
+        folders.append(d)
+    out = tmp_path / "merged"
+    merge.merge(out, folders)
+    rows = _rows(out / "table1.csv")
+    assert [(r["model"], r["case"]) for r in rows] == [("MODEL2", "CASE2"), ("MODEL4", "CASE3")]
+    assert float(rows[1]["rmse_wall"]) == 8.3631
+    md = (out / "table1.md").read_text()
+    assert "unstable by t = 0.50 s (not measurable)" in md and "8.36 / 8.36 (12.11)" in md
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["commits_by_cell"] == {"MODEL2 CASE2": "def", "MODEL4 CASE3": "abc"}
+    assert (out / "table1_pressure.png").exists() and (out / "series" / "MODEL4_CASE3.csv").exists()
+    folders[1].joinpath("manifest.json").write_text(
+        folders[1].joinpath("manifest.json").read_text().replace('"dx": 0.005', '"dx": 0.01'))
+    with pytest.raises(ValueError, match="different settings"):
+        merge.merge(tmp_path / "bad", folders)
