@@ -16,16 +16,14 @@ import argparse
 import csv
 import json
 import math
-import re
 import shutil
 from pathlib import Path
 
 import numpy as np
 
 from jisph.manifest import write_manifest
-from jisph.reproduce.table1 import PAPER
-
-_T_FAIL = re.compile(r"t = ([0-9.eE+-]+) s")
+from jisph.plotting.reproductions import table1_pressure_figure
+from jisph.reproduce.table1 import PAPER, write_csv, write_markdown
 
 
 def _read_cells(folder: Path) -> list[dict]:
@@ -58,47 +56,6 @@ def _read_cells(folder: Path) -> list[dict]:
     return cells
 
 
-def _cell_text(c: dict) -> str:
-    paper = PAPER.get((c["model"], c["case"]))
-    ptxt = f"{paper:.2f}" if paper is not None else "not measurable"
-    if c["status"] != "ok":
-        m = _T_FAIL.search(c.get("error", ""))
-        when = f" by t = {float(m.group(1)):.2f} s" if m else ""
-        return f"unstable{when} ({ptxt})"
-    return f"{c['rmse_wall']:.2f} / {c['rmse_probe']:.2f} ({ptxt})"
-
-
-def _figure(out: Path, cells: list[dict]) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    cases = sorted({c["case"] for c in cells})
-    models = sorted({c["model"] for c in cells})
-    colour = {m: f"C{k}" for k, m in enumerate(models)}  # one colour per model in every panel
-    fig, axes = plt.subplots(len(cases), 1, figsize=(10, 2.6 * len(cases)), squeeze=False)
-    for ax, case in zip(axes[:, 0], cases, strict=True):
-        theory = False
-        for c in cells:
-            if c["case"] != case or c["series"] is None:
-                continue
-            s = np.loadtxt(c["series"], delimiter=",", skiprows=1, ndmin=2)
-            if not theory:
-                ax.plot(s[:, 0], s[:, 3], "k-", lw=1.5, label="theory ρ0 g_d H")
-                theory = True
-            ax.plot(s[:, 0], s[:, 1], lw=0.7, color=colour[c["model"]],
-                    label=f"{c['model']} ({c['rmse_wall']:.1f} Pa)")
-        ax.set_title(case)
-        ax.set_ylabel("p bottom [Pa]")
-        if theory:
-            ax.legend(fontsize=7, ncol=3)
-    axes[-1, 0].set_xlabel("t [s]")
-    fig.tight_layout()
-    fig.savefig(out / "table1_pressure.png", dpi=110)
-    plt.close(fig)
-
-
 def merge(out: Path, folders: list[Path]) -> list[dict]:
     """Write the merged table into ``out`` and return its cells (model, case order)."""
     by = {}
@@ -112,38 +69,20 @@ def merge(out: Path, folders: list[Path]) -> list[dict]:
                          f"layout): {sorted(settings)}")
     width, dx, t_end, dtype, layout = settings.pop()
     out.mkdir(parents=True, exist_ok=True)
-    with open(out / "table1.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["model", "case", "rmse_wall", "rmse_probe"])
-        for c in cells:
-            w.writerow([c["model"], c["case"], f"{c['rmse_wall']:.4f}", f"{c['rmse_probe']:.4f}"])
-    keys = ["model", "case", "status", "n", "steps", "cg_mean", "preconditioner", "min_det_m",
-            "max_speed", "ds_active_mean", "wall_s", "error", "commit"]
-    with open(out / "table1_diagnostics.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=keys, extrasaction="ignore")
-        w.writeheader()
-        for c in cells:
-            w.writerow({k: c.get(k, "") for k in keys})
-    models = sorted({c["model"] for c in cells})
-    cases = sorted({c["case"] for c in cells})
-    lines = [
-        f"RMSE against p = ρ0 g_d(t) H [N/m²], {width} m tank, dx = {dx} m, t ≤ {t_end} s, "
-        f"{dtype}, {layout} irregular layout; each cell: wall particle / interpolated probe "
-        f"(paper)",
-        "",
-        "| | " + " | ".join(models) + " |",
-        "|---|" + "---|" * len(models),
-    ]
-    for case in cases:
-        row = [_cell_text(by[(m, case)]) if (m, case) in by else "–" for m in models]
-        lines.append(f"| {case} | " + " | ".join(row) + " |")
-    (out / "table1.md").write_text("\n".join(lines) + "\n")
+    for c in cells:
+        if c["series"] is not None:
+            d = np.loadtxt(c["series"], delimiter=",", skiprows=1, ndmin=2)
+            c["_series"] = (d[:, 0], d[:, 1], d[:, 2], d[:, 3])
+    write_csv(out, cells, extra_keys=("commit",))
+    write_markdown(out / "table1.md", cells, sorted({c["model"] for c in cells}),
+              sorted({c["case"] for c in cells}), dx=dx, t_end=t_end, dtype=dtype,
+              setting=f"{width} m tank, {layout} irregular layout, ")
     series = out / "series"
     series.mkdir(exist_ok=True)
     for c in cells:
         if c["series"] is not None:
             shutil.copy(c["series"], series / c["series"].name)
-    _figure(out, cells)
+    table1_pressure_figure(out, cells)
     write_manifest(
         out,
         command=("jisph reproduce table1 --models M --cases C --out DIR per cell "

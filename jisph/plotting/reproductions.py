@@ -12,25 +12,28 @@ from jisph.scenes import dam_break, floating_cylinder, square_patch
 from jisph.state import Kind
 
 
-def table1_figures(out: Path, rows) -> None:
-    """table1_pressure.png (bottom pressure per case) and table1_diagnostics.png into out."""
+def table1_pressure_figure(out: Path, rows) -> None:
+    """table1_pressure.png: the bottom pressure per case, one colour per model; a row's
+    ``_series`` is (t, p_wall, p_probe, p_theory, ...)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     cases = sorted({r["case"] for r in rows})
+    colour = {m: f"C{k}" for k, m in enumerate(sorted({r["model"] for r in rows}))}
     fig, axes = plt.subplots(len(cases), 1, figsize=(10, 2.6 * len(cases)), squeeze=False)
     for ax, c in zip(axes[:, 0], cases, strict=True):
         theory_drawn = False
         for r in rows:
             if r["case"] != c or "_series" not in r:
                 continue
-            t, pw, _pi, th, _ = r["_series"]
+            t, pw, _pi, th, *_ = r["_series"]
             if not theory_drawn:
                 ax.plot(t, th, "k-", lw=1.5, label="theory ρ0 g_d H")
                 theory_drawn = True
-            ax.plot(t, pw, lw=0.7, label=f"{r['model']} ({r['rmse_wall']:.1f} Pa)")
+            ax.plot(t, pw, lw=0.7, color=colour[r["model"]],
+                    label=f"{r['model']} ({r['rmse_wall']:.1f} Pa)")
         ax.set_title(c)
         ax.set_ylabel("p bottom [Pa]")
         if theory_drawn:
@@ -39,6 +42,17 @@ def table1_figures(out: Path, rows) -> None:
     fig.tight_layout()
     fig.savefig(out / "table1_pressure.png", dpi=110)
     plt.close(fig)
+
+
+def table1_figures(out: Path, rows) -> None:
+    """table1_pressure.png (bottom pressure per case) and table1_diagnostics.png into out."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    table1_pressure_figure(out, rows)
+    cases = sorted({r["case"] for r in rows})
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.5))
     for r in rows:
         if "_series" not in r or r["case"] != cases[0]:

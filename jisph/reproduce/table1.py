@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 import time
 from pathlib import Path
 
@@ -137,12 +138,12 @@ def reproduce(
                 flush=True,
             )
             rows.append(row)
-            _write_csv(out, rows)  # after every run: a stopped reproduction keeps its rows
+            write_csv(out, rows)  # after every run: a stopped reproduction keeps its rows
             _write_series(out, row)
     total = time.perf_counter() - t0
-    _write_csv(out, rows)
-    _markdown(out / "table1.md", rows, models, cases, dx=dx, t_end=t_end, dtype=dtype, total=total,
-              overrides=overrides)
+    write_csv(out, rows)
+    write_markdown(out / "table1.md", rows, models, cases, dx=dx, t_end=t_end, dtype=dtype,
+                   total=total, overrides=overrides)
     table1_figures(out, rows)
     from jisph.manifest import write_manifest
 
@@ -154,7 +155,8 @@ def reproduce(
     return rows
 
 
-def _write_csv(out: Path, rows: list[dict]) -> None:
+def write_csv(out: Path, rows: list[dict], extra_keys: tuple[str, ...] = ()) -> None:
+    """table1.csv and table1_diagnostics.csv (with ``extra_keys`` appended, e.g. a commit)."""
     with open(out / "table1.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["model", "case", "rmse_wall", "rmse_probe"])
@@ -175,6 +177,7 @@ def _write_csv(out: Path, rows: list[dict]) -> None:
             "ds_active_mean",
             "wall_s",
             "error",
+            *extra_keys,
         ]
         w = csv.DictWriter(f, fieldnames=keys, extrasaction="ignore")
         w.writeheader()
@@ -194,13 +197,19 @@ def _write_series(out: Path, row: dict) -> None:
                header="t_s,p_wall_Pa,p_probe_Pa,p_theory_Pa")
 
 
-def _markdown(path, rows, models, cases, *, dx, t_end, dtype, total, overrides=None):
+_T_FAIL = re.compile(r"t = ([0-9.eE+-]+) s")
+
+
+def write_markdown(path, rows, models, cases, *, dx, t_end, dtype, total=None, overrides=None,
+              setting: str = ""):
+    """table1.md: one cell per (model, case), a failed one with the time it was found at.
+    setting: more of the run's setting for the header (e.g. the tank's width)."""
     by = {(r["model"], r["case"]): r for r in rows}
     extra = (", models with " + ", ".join(f"{k} = {v}" for k, v in overrides.items())
              if overrides else "")
     lines = [
-        f"RMSE against p = ρ0 g_d(t) H [N/m²], dx = {dx} m, t ≤ {t_end} s, {dtype}{extra}; "
-        f"each cell: wall particle / interpolated probe (paper)",
+        f"RMSE against p = ρ0 g_d(t) H [N/m²], {setting}dx = {dx} m, t ≤ {t_end} s, "
+        f"{dtype}{extra}; each cell: wall particle / interpolated probe (paper)",
         "",
         "| | " + " | ".join(models) + " |",
         "|---|" + "---|" * len(models),
@@ -214,9 +223,12 @@ def _markdown(path, rows, models, cases, *, dx, t_end, dtype, total, overrides=N
             if r is None:
                 cells.append("–")
             elif r["status"] != "ok":
-                cells.append(f"unstable ({ptxt})")
+                when = _T_FAIL.search(str(r.get("error", "")))
+                at = f" by t = {float(when.group(1)):.2f} s" if when else ""
+                cells.append(f"unstable{at} ({ptxt})")
             else:
                 cells.append(f"{r['rmse_wall']:.2f} / {r['rmse_probe']:.2f} ({ptxt})")
         lines.append(f"| {c} | " + " | ".join(cells) + " |")
-    lines += ["", f"Total runtime {total:.0f} s."]
+    if total is not None:
+        lines += ["", f"Total runtime {total:.0f} s."]
     Path(path).write_text("\n".join(lines) + "\n")
