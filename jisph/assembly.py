@@ -177,7 +177,7 @@ class WallContinuation(NamedTuple):
 
 
 def approach_increment(pr: Pairs, u: Array, dt, lay: Layout, *, rho0: float,
-                       surface: Array) -> Array:
+                       surface: Array, normals: Array | None = None) -> Array:
     """(ρ0/Δt) max(0, (u_b − u_f)·n_b) max(0, (r_f − r_b)·n_b) for each wall row b (a rigid
     body's hull excluded) and free-surface fluid neighbour f, 0 elsewhere [Pa], (N, K): the
     projection's wall condition ∂p/∂n = (ρ0/Δt)(u − u_b)·n on the side where the fluid closes
@@ -185,8 +185,8 @@ def approach_increment(pr: Pairs, u: Array, dt, lay: Layout, *, rho0: float,
     an interior one has a PPE row of its own, whose source sees its approach; a surface
     particle (p = 0) has only the wall. Not on a hull: a floating body's waterline takes
     these pushes as a one-sided force that lifts it (the cylinder's crest +12.2 mm against
-    +7.9 without them, reference +7.7)."""
-    n = wall_normals(pr, lay)
+    +7.9 without them, reference +7.7). normals: :func:`wall_normals`, where the step has them."""
+    n = wall_normals(pr, lay) if normals is None else normals
     u_j = ops.gather(u, pr.j)
     v_n = jnp.sum((u[:, None, :] - u_j) * n[:, None, :], axis=-1)
     d_n = -jnp.sum(pr.rij * n[:, None, :], axis=-1)
@@ -197,13 +197,13 @@ def approach_increment(pr: Pairs, u: Array, dt, lay: Layout, *, rho0: float,
 
 def wall_continuation(pr: Pairs, m: Array, unknown: Array, lay: Layout, *, rho0: float,
                       det_min: float, g: Array | None = None, body_state=None,
-                      mode: str = "gradient", u: Array | None = None,
-                      dt=None, surface: Array | None = None) -> WallContinuation:
+                      mode: str = "gradient",
+                      approach: Array | None = None) -> WallContinuation:
     """What :func:`continue_pressure` needs; mode ``"one_sided"`` (with g, the body force
     [m/s²]) also continues hydrostatically and keeps the larger value; ``"kinematic"`` (with
-    u [m/s], dt [s] and the free-surface flags too) adds to the hydrostatic branch the
-    surface fluid's approach
-    (:func:`approach_increment`, docs/method.md §6.2)."""
+    ``approach``, the surface fluid's :func:`approach_increment` [Pa], which depends on no
+    PPE row and so is made once per step) adds it to the hydrostatic branch (docs/method.md
+    §6.2)."""
     if mode not in ("gradient", "one_sided", "kinematic"):
         raise ValueError(f"mode = {mode!r} is not one of gradient, one_sided, kinematic")
     dry = lay.boundary & ~unknown[lay.wall_of]
@@ -211,11 +211,9 @@ def wall_continuation(pr: Pairs, m: Array, unknown: Array, lay: Layout, *, rho0:
     m_cont = ops.correction_matrix(pr, vol0)
     l_cont, _ = ops.renormalisation(m_cont, det_min)
     b_rel = None
-    approach = None
-    if mode == "kinematic":
-        if u is None or dt is None or surface is None:
-            raise ValueError("wall_continuation mode 'kinematic' needs u, dt and surface")
-        approach = approach_increment(pr, u, dt, lay, rho0=rho0, surface=surface)
+    if (mode == "kinematic") != (approach is not None):
+        raise ValueError("wall_continuation: approach is given with mode 'kinematic' and only "
+                         f"then (mode = {mode!r})")
     if mode in ("one_sided", "kinematic"):
         b_rel = jnp.broadcast_to(g, m.shape + (2,))
         if lay.has_body and not lay.passive:

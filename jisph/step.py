@@ -154,12 +154,18 @@ def make_step(
             near, mirror = asm.mirror_diagonal(pr, a, surface, pn.m, lay, kappa=params.kappa_value,
                                                rho0=rho0, lattice_hl=lattice["d2w_minus_f"])
         dummies = asm.dummy_offsets(r_star, g, lay, body_st, rho0=rho0)
-        normals = normal_rows = None
+        normals = normal_rows = approach = None
         walls_n = model.wall_source == "normal"
         hull_n = lay.has_body and model.hull_source() == "normal"
-        if lump and (walls_n or hull_n):  # once per step: the second solve reuses them
-            normals = asm.wall_normals(pr, lay)
+        kinematic = lay.has_walls and model.wall_continuation == "kinematic"
+        # once per step: the second solve reuses them
+        wall_n = asm.wall_normals(pr, lay) if kinematic or (lump and (walls_n or hull_n)) else None
+        if lump and (walls_n or hull_n):
+            normals = wall_n
             normal_rows = lay.boundary & jnp.where(lay.body, hull_n, walls_n)
+        if kinematic:
+            approach = asm.approach_increment(pr, pn.u, dt, lay, rho0=rho0, surface=surface,
+                                              normals=wall_n)
 
         def system_for(unknown):
             pw = (asm.lumped_pair_weights(pr, unknown, lay, laplacian=model.laplacian,
@@ -189,8 +195,7 @@ def make_step(
             if lay.has_walls:  # dry boundary is Dirichlet at the fluid's continued pressure (p^n)
                 wc = asm.wall_continuation(pr, pn.m, system.unknown, lay, rho0=rho0,
                                            det_min=model.det_min, g=g, body_state=body_st,
-                                           mode=model.wall_continuation, u=pn.u, dt=dt,
-                                           surface=surface)
+                                           mode=model.wall_continuation, approach=approach)
             offset = offset_for(wc)
             p_new, info = ppe.solve(system, source, offset, x0, tol=tol,
                                     maxiter=physics.cg_maxiter, mean_of=lay.fluid,

@@ -415,8 +415,10 @@ def test_a_floor_carries_the_weight_of_a_film_one_particle_thick(mode, falling):
     system = asm.ppe_system(pr, jnp.zeros_like(pr.w), unknown, lay, lump=True)
     u = jnp.where(lay.fluid[:, None], jnp.array([0.0, -falling]), 0.0)
     dt = 1e-3
+    approach = (asm.approach_increment(pr, u, dt, lay, rho0=1000.0, surface=surface)
+                if mode == "kinematic" else None)
     wc = asm.wall_continuation(pr, p0.m, system.unknown, lay, rho0=1000.0, det_min=model.det_min,
-                               g=jnp.array([0.0, -G]), mode=mode, u=u, dt=dt, surface=surface)
+                               g=jnp.array([0.0, -G]), mode=mode, approach=approach)
     p = asm.continue_pressure(wc, pr, jnp.zeros_like(p0.p), p0.r, lay)
     corr = sg.pressure_gradient(pr, p, p, p0.rho, p0.m, lay, model, rho0=1000.0,
                                 m_cont=wc.m_cont)
@@ -436,9 +438,10 @@ def test_a_floor_carries_the_weight_of_a_film_one_particle_thick(mode, falling):
         interior = jnp.zeros_like(surface)
         assert not np.asarray(asm.approach_increment(pr, u, dt, lay, rho0=1000.0,
                                                      surface=interior)).any()
-        wc_i = asm.wall_continuation(pr, p0.m, system.unknown, lay, rho0=1000.0,
-                                     det_min=model.det_min, g=jnp.array([0.0, -G]), mode=mode,
-                                     u=u, dt=dt, surface=interior)
+        wc_i = asm.wall_continuation(
+            pr, p0.m, system.unknown, lay, rho0=1000.0, det_min=model.det_min,
+            g=jnp.array([0.0, -G]), mode=mode,
+            approach=asm.approach_increment(pr, u, dt, lay, rho0=1000.0, surface=interior))
         p_i = asm.continue_pressure(wc_i, pr, jnp.zeros_like(p0.p), p0.r, lay)
         corr_i = sg.pressure_gradient(pr, p_i, p_i, p0.rho, p0.m, lay, model, rho0=1000.0,
                                       m_cont=wc_i.m_cont)
