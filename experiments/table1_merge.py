@@ -75,8 +75,8 @@ def merge(out: Path, folders: list[Path]) -> list[dict]:
             c["_series"] = (d[:, 0], d[:, 1], d[:, 2], d[:, 3])
     write_csv(out, cells, extra_keys=("commit",))
     write_markdown(out / "table1.md", cells, sorted({c["model"] for c in cells}),
-              sorted({c["case"] for c in cells}), dx=dx, t_end=t_end, dtype=dtype,
-              setting=f"{width} m tank, {layout} irregular layout, ")
+                   sorted({c["case"] for c in cells}), dx=dx, t_end=t_end, dtype=dtype,
+                   setting=f"{width} m tank, {layout} irregular layout, ")
     series = out / "series"
     series.mkdir(exist_ok=True)
     for c in cells:

@@ -201,7 +201,7 @@ _T_FAIL = re.compile(r"t = ([0-9.eE+-]+) s")
 
 
 def write_markdown(path, rows, models, cases, *, dx, t_end, dtype, total=None, overrides=None,
-              setting: str = ""):
+                   setting: str = ""):
     """table1.md: one cell per (model, case), a failed one with the time it was found at.
     setting: more of the run's setting for the header (e.g. the tank's width)."""
     by = {(r["model"], r["case"]): r for r in rows}
