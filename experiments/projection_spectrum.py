@@ -5,9 +5,11 @@ t = 0 (jisph.spectrum.step_spectrum: forward differences, ARPACK) and its smalle
 eigenvalue λ_min recorded; λ_min < −1 is a mode that flips sign and grows every step
 (docs/method.md §5.7). Layouts: the still tank (0.3 m × 0.1 m) with uniform jitter ε dx, and the
 irregular (CASE2) layouts of the oscillating-gravity tank, relaxed and jittered. ``--along``
-also follows λ_min through a run of one Table-1 case.
+also follows λ_min through a run of one Table-1 case; ``--depths`` follows it over the still
+tank's depth at one jitter (the CISPH overshoot grows with the depth in dx, docs/method.md §5.7).
 
-Writes projection_spectrum.csv and projection_spectrum.png (and along.csv with --along).
+Writes projection_spectrum.csv and projection_spectrum.png (along.csv with --along, depth.csv
+and depth.png with --depths).
 Default sweep: dx = 5 mm (1 519 particles), float64, about 8 min on the 2-core CPU:
     python experiments/projection_spectrum.py --out experiments/out/projection_spectrum
 """
@@ -33,7 +35,10 @@ VARIANTS = {  # label: (preset, overrides)
     "MODEL1 kappa=0.75": ("MODEL1", {"kappa": 0.75}),
     "MODEL1 kappa=1": ("MODEL1", {"kappa": 1.0}),
     "MODEL2": ("MODEL2", {}),
+    "MODEL1 self term": ("MODEL1", {"ppe_self_term": "lumped"}),
+    "MODEL1 self term diagonal": ("MODEL1", {"ppe_self_term": "diagonal"}),
     "MODEL3": ("MODEL3", {}),
+    "MODEL3 self term": ("MODEL3", {"ppe_self_term": "lumped"}),
     "MODEL4": ("MODEL4", {}),
 }
 JITTERS = (0.0, 0.05, 0.1, 0.15, 0.2, 0.3)
@@ -57,6 +62,8 @@ def main() -> None:
     ap.add_argument("--along", default=None, help="a Table-1 case (CASE1..4) to follow in time")
     ap.add_argument("--along-models", default="MODEL1,MODEL4")
     ap.add_argument("--times", default="0,0.1,0.25,0.5,1.0", help="for --along [s]")
+    ap.add_argument("--depths", default=None, help="still-tank depths [m], e.g. 0.05,0.1,0.2")
+    ap.add_argument("--jitter", type=float, default=0.05, help="for --depths (fraction of dx)")
     ap.add_argument("--out", default="experiments/out/projection_spectrum")
     a = ap.parse_args()
     out = Path(a.out)
@@ -86,6 +93,10 @@ def main() -> None:
             w.writeheader()
             w.writerows(rows)
         print(f"wrote {out / 'along.csv'} in {time.perf_counter() - start:.0f} s")
+        return
+
+    if a.depths:
+        _depth_sweep(a, labels, out, start)
         return
 
     rows = []
@@ -125,6 +136,44 @@ def main() -> None:
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(out / "projection_spectrum.png", dpi=120)
+    print(f"wrote {out} in {time.perf_counter() - start:.0f} s")
+
+
+def _depth_sweep(a, labels, out, start) -> None:
+    rows = []
+    for label in labels:
+        preset, over = VARIANTS[label]
+        model = jisph.get_model(preset, **over)
+        for depth in (float(d) for d in a.depths.split(",")):
+            scene = hydrostatic.build(h_over_dx=model.h_over_dx, dx=a.dx, width=a.width,
+                                      depth=depth, jitter=a.jitter, seed=0)
+            lam, secs, top = min_eig(jisph.Simulation(scene, model))
+            rows.append({"variant": label, "depth_m": depth, "depth_dx": depth / a.dx,
+                         "jitter": a.jitter, "n": scene.n, "lambda_min": lam,
+                         "top_particles": top})
+            print(f"{label:18s} depth {depth / a.dx:4.0f} dx  λ_min = {lam:+.3f} ({secs:.0f} s)",
+                  flush=True)
+    with open(out / "depth.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for label in labels:
+        pts = [(r["depth_dx"], r["lambda_min"]) for r in rows if r["variant"] == label]
+        ax.plot([x for x, _ in pts], [y for _, y in pts], "o-", label=label)
+    ax.axhline(-1.0, color="k", lw=0.8, ls="--")
+    ax.set_xlabel("still-tank depth / dx")
+    ax.set_ylabel("smallest eigenvalue of the velocity map")
+    ax.set_title(f"still tank {a.width} m wide, dx = {a.dx * 1e3:g} mm, jitter {a.jitter} dx")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "depth.png", dpi=120)
     print(f"wrote {out} in {time.perf_counter() - start:.0f} s")
 
 

@@ -30,6 +30,7 @@ WALL_SOURCES_BODY = ("as_walls", *WALL_SOURCES)
 WALL_CONTINUATIONS = ("kinematic", "one_sided", "gradient")
 BODY_REACTIONS = ("symmetric", "pairs")
 PROJECTIONS = ("approximate", "exact")
+PPE_SELF_TERMS = ("none", "lumped", "diagonal")
 
 
 #: The model's leaves: the float parameters a step reads from its traced ``model`` argument.
@@ -168,6 +169,14 @@ class Model:
         divergence of the corrector's gradient) or ``"exact"`` (docs/method.md §5.8: the PPE's
         operator is that divergence itself, D(G p), solved by GMRES from the HL solution; for
         scenes without walls or bodies).
+    ppe_self_term: whether the PPE's operator takes in the divergence of the CISPH gradient's
+        self term 2 p_i S_i/ρ_i² (docs/method.md §5.7), CISPH only: ``"none"`` (default, the
+        paper's HL operator, which knows nothing of it), ``"lumped"`` (its column sums on the
+        diagonal: the net divergence a pressure drives through the self term, exactly) or
+        ``"diagonal"`` (its own diagonal, half of that). Either vanishes where the support is
+        a full lattice (S_i = 0). Without it a pressure mode deep in a disordered fluid is
+        over-corrected each step, the more the deeper the fluid is in dx: the period-2 mode
+        that stops MODEL1's dam break at a/45.
     courant: C_u in Δt = C_u dx / max|u| (docs/method.md §4), in (0, 1].
     clamp_negative: clamp negative pressure to 0 after the solve (off by default).
     shifting: Fickian particle-shifting coefficient A (Lind et al. 2012) applied after the
@@ -220,6 +229,7 @@ class Model:
     body_reaction: str = "symmetric"
     projection_passes: int = 1
     projection: str = "approximate"
+    ppe_self_term: str = "none"
 
     def __post_init__(self):
         _check_choice("gradient", self.gradient, GRADIENTS)
@@ -272,6 +282,12 @@ class Model:
                 or not 1 <= self.projection_passes <= 4):
             raise ValueError(f"projection_passes = {self.projection_passes!r} must be a whole "
                              "number in [1, 4]")
+        _check_choice("ppe_self_term", self.ppe_self_term, PPE_SELF_TERMS)
+        if self.ppe_self_term != "none" and (self.gradient != "cisph" or self.surface_mirror):
+            raise ValueError(f"ppe_self_term = {self.ppe_self_term!r} is the CISPH gradient's self "
+                             "term: it needs gradient = 'cisph' and surface_mirror = False (got "
+                             f"gradient = {self.gradient!r}, surface_mirror = "
+                             f"{self.surface_mirror!r})")
         if self.surface_mirror and self.laplacian != "hl":
             raise ValueError(
                 f"surface_mirror = True needs laplacian = 'hl' (got {self.laplacian!r})"
@@ -351,7 +367,8 @@ class Model:
             if value > 0
         ] + (["surface mirror"] if self.surface_mirror else []) + (
             [f"{self.projection_passes} projection passes"] if self.projection_passes > 1 else []
-        ) + (["exact projection"] if self.projection == "exact" else [])
+        ) + (["exact projection"] if self.projection == "exact" else []) + (
+            [f"PPE self term ({self.ppe_self_term})"] if self.ppe_self_term != "none" else [])
         return scheme + (f" + {', '.join(extras)}" if extras else "")
 
     def to_dict(self) -> dict:

@@ -79,7 +79,7 @@ class System(NamedTuple):
     group: Array
     dummy: Array
     lump: bool
-    mirror: Array | None = None  # (N,) extra diagonal: mirror particles beyond the surface
+    mirror: Array | None = None  # (N,) extra diagonal: the surface mirror, the CISPH self term
 
 
 # lump chooses the operator's form, so it is static: a System passed into jit or vmap keeps it

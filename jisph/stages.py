@@ -225,6 +225,26 @@ def pressure_gradient(pr: Pairs, p: Array, p_grad: Array, rho_s: Array, m: Array
                       volume=vol)
 
 
+def self_term_diagonal(pr: Pairs, rho_s: Array, m: Array, lay: Layout, rows: Array, *,
+                       mode: str, rho0: float, det_min: float, det_blend: float) -> Array:
+    """c_i (L_i s_i)·s_i/(ρ0 ρ_i²) on ``rows``, s_i = Σ_j m_j ∇_iW_ij, c = 4 (``"lumped"``)
+    or 2 (``"diagonal"``): what the CISPH self term 2p_i L_i s_i/ρ_i² adds to the PPE's
+    diagonal (docs/method.md §5.7) [m/kg, as the HL pair weights]. ρ and L as the corrector's
+    (:func:`pressure_gradient`). M_i is a sum of r⊗r, so L_i is positive definite or I and the
+    term ≥ 0: the operator stays symmetric and definite."""
+    if mode not in ("lumped", "diagonal"):
+        raise ValueError(f"mode = {mode!r} is not one of lumped, diagonal")
+    rho_g = jnp.where(lay.solved, rho_s, rho0)
+    lmat, _ = ops.renormalisation(ops.correction_matrix(pr, m / rho_g), det_min, "identity",
+                                  det_blend)
+    s = jnp.sum(ops.gather(m, pr.j)[..., None] * ops.grad_w(pr), axis=1)
+    ls = jnp.einsum("nab,nb->na", lmat, s)
+    # a pressure at i moves i alone through the self term; the HS divergence of that motion
+    # is (L s)·s/ρ² at i and as much again summed over its neighbours' rows
+    c = 4.0 if mode == "lumped" else 2.0
+    return jnp.where(rows, c * jnp.sum(ls * s, axis=1) / (rho0 * rho_g**2), 0.0)
+
+
 def corrector(p: Particles, u_star: Array, grad_p: Array, dt, solved: Array):
     """uⁿ⁺¹ = u* − Δt ⟨∇p/ρ⟩, rⁿ⁺¹ = rⁿ + Δt uⁿ⁺¹ for solved particles (docs/method.md §4)."""
     u_new = jnp.where(solved[:, None], u_star - dt * grad_p, u_star)

@@ -170,7 +170,13 @@ def make_step(
         def system_for(unknown):
             pw = (asm.lumped_pair_weights(pr, unknown, lay, laplacian=model.laplacian,
                                           kappa=params.kappa_value) if lump else None)
-            return pw, asm.ppe_system(pr, a, unknown, lay, lump=lump, mirror=mirror)
+            extra = mirror
+            if model.ppe_self_term != "none":  # §5.7: the self term's divergence, on the diagonal
+                own = sg.self_term_diagonal(pr, rho_s, pn.m, lay, lay.solved & unknown,
+                                            mode=model.ppe_self_term, rho0=rho0,
+                                            det_min=model.det_min, det_blend=model.det_blend)
+                extra = own if mirror is None else mirror + own
+            return pw, asm.ppe_system(pr, a, unknown, lay, lump=lump, mirror=extra)
 
         def source_for(u, pw, *, first: bool):
             return asm.ppe_source(pr, u, pn, e, d_n, dt, lay, rho0=rho0, pair_weight=pw,

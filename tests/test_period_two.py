@@ -79,6 +79,13 @@ def test_cisph_projection_is_a_contraction_on_jittered_layouts():
     assert _min_eig("MODEL1", 0.2) > -1.0  # measured −1.45
 
 
+def test_self_term_in_the_ppe_makes_cisph_a_contraction_on_jittered_layouts():
+    """With the self term's net divergence on the PPE's diagonal (ppe_self_term="lumped") the
+    operator knows what CISPH's gradient does to a pressure mode: λ_min from −1.45 to GC's level."""
+    lam = _min_eig(jisph.get_model("MODEL1", ppe_self_term="lumped"), 0.2)
+    assert lam > -0.5  # measured −0.077 (at dx = 5 mm, ε = 0.3: −0.165 against −7.24)
+
+
 def test_bad_arguments_are_named():
     sim = _sim("MODEL1", 0.0, width=0.1)
     with pytest.raises(ValueError, match="which"):
