@@ -88,10 +88,7 @@ def main() -> None:
                              "top_particles": top})
                 print(f"{name} {a.along} t = {t:5.2f} s: λ_min = {lam:+.3f} ({secs:.0f} s) "
                       f"{top}", flush=True)
-        with open(out / "along.csv", "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
+        _write_csv(out / "along.csv", rows)
         print(f"wrote {out / 'along.csv'} in {time.perf_counter() - start:.0f} s")
         return
 
@@ -114,28 +111,11 @@ def main() -> None:
             rows.append({"variant": label, "layout": name, "jitter": eps, "n": scene.n,
                          "lambda_min": lam, "top_particles": top})
             print(f"{label:18s} {name:26s} λ_min = {lam:+.3f} ({secs:.0f} s)", flush=True)
-    with open(out / "projection_spectrum.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    for label in labels:
-        pts = [(r["jitter"], r["lambda_min"]) for r in rows
-               if r["variant"] == label and r["layout"].startswith("still")]
-        ax.plot([x for x, _ in pts], [y for _, y in pts], "o-", label=label)
-    ax.axhline(-1.0, color="k", lw=0.8, ls="--")
-    ax.set_xlabel("jitter ε (fraction of dx)")
-    ax.set_ylabel("smallest eigenvalue of the velocity map")
-    ax.set_title(f"still tank {a.width} m × 0.1 m, dx = {a.dx * 1e3:g} mm, float64")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "projection_spectrum.png", dpi=120)
+    _write_csv(out / "projection_spectrum.csv", rows)
+    series = {lb: [(r["jitter"], r["lambda_min"]) for r in rows
+                   if r["variant"] == lb and r["layout"].startswith("still")] for lb in labels}
+    _lambda_figure(out / "projection_spectrum.png", series, "jitter ε (fraction of dx)",
+                   f"still tank {a.width} m × 0.1 m, dx = {a.dx * 1e3:g} mm, float64")
     print(f"wrote {out} in {time.perf_counter() - start:.0f} s")
 
 
@@ -153,28 +133,39 @@ def _depth_sweep(a, labels, out, start) -> None:
                          "top_particles": top})
             print(f"{label:18s} depth {depth / a.dx:4.0f} dx  λ_min = {lam:+.3f} ({secs:.0f} s)",
                   flush=True)
-    with open(out / "depth.csv", "w", newline="") as f:
+    _write_csv(out / "depth.csv", rows)
+    series = {lb: [(r["depth_dx"], r["lambda_min"]) for r in rows if r["variant"] == lb]
+              for lb in labels}
+    _lambda_figure(out / "depth.png", series, "still-tank depth / dx",
+                   f"still tank {a.width} m wide, dx = {a.dx * 1e3:g} mm, jitter {a.jitter} dx")
+    print(f"wrote {out} in {time.perf_counter() - start:.0f} s")
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    with open(path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
 
+
+def _lambda_figure(path: Path, series: dict, xlabel: str, title: str) -> None:
+    """λ_min against ``xlabel`` for each variant's (x, λ) points, with the period-2 line."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    for label in labels:
-        pts = [(r["depth_dx"], r["lambda_min"]) for r in rows if r["variant"] == label]
+    for label, pts in series.items():
         ax.plot([x for x, _ in pts], [y for _, y in pts], "o-", label=label)
     ax.axhline(-1.0, color="k", lw=0.8, ls="--")
-    ax.set_xlabel("still-tank depth / dx")
+    ax.set_xlabel(xlabel)
     ax.set_ylabel("smallest eigenvalue of the velocity map")
-    ax.set_title(f"still tank {a.width} m wide, dx = {a.dx * 1e3:g} mm, jitter {a.jitter} dx")
+    ax.set_title(title)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / "depth.png", dpi=120)
-    print(f"wrote {out} in {time.perf_counter() - start:.0f} s")
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 if __name__ == "__main__":
